@@ -1,0 +1,1 @@
+"""grainlaw.calibration — fits constitutive models to DEM and published data."""

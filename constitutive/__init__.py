@@ -1,0 +1,1 @@
+"""grainlaw.constitutive — critical-state elastoplasticity for FE codes."""

@@ -1,0 +1,1 @@
+"""grainlaw.dem — a compact Numba discrete element method on a periodic cell."""
