@@ -1,0 +1,546 @@
+"""Python-level simulation object: set-up checks, control, running, checkpoints.
+
+Conventions
+-----------
+* SI units. 2D: disks of unit thickness in the x–y plane (see ``dem.bodies``).
+* Stress (``Simulation.stress``) is the Love–Weber stress σ = (1/V) Σ_c f_c ⊗ l_c with f_c
+  the force that particle i exerts on j and l_c the branch vector i → j: *compression
+  positive*, like every soil-mechanics quantity of the DEM-facing API, and strain rates
+  given to ``control`` are compression positive too (a positive axial strain rate shortens
+  the cell). Internally the cell moves by the continuum velocity gradient L = −(that rate).
+* Shear components (``"12"``, ``"13"``, ``"23"``) are engineering shear rates γ̇ with
+  simple-shear kinematics: only L[a, b] is set (a < b), so principal axes rotate.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, asdict
+import json
+import math
+import time as _time
+from pathlib import Path
+
+import numpy as np
+import numba
+
+from . import kernels as K
+from .bodies import Particles
+from .cell import validate as _validate_cell, volume as _volume, log_strain, engineering_strain
+from .contact import ContactLaw, LAW_ZETA_N, LAW_ZETA_T
+from .network import ContactNetwork
+from .neighbors import PCOLS, PR, PV, PM, PW, PI, spatial_order
+
+COMPONENTS = {"11": (0, 0), "22": (1, 1), "33": (2, 2), "12": (0, 1), "13": (0, 2), "23": (1, 2)}
+COMPONENTS_2D = ("11", "22", "12")
+
+
+@dataclass(frozen=True)
+class ServoSettings:
+    """Stress servo of the cell (compare Yade's PeriTriaxController).
+
+    Each step a stress-controlled normal component moves at strain rate
+    gain · (σ − σ*) / (K dt), with K = (1/V) Σ kn n_a² l_a² the current contact stiffness
+    of the packing along that axis, capped at ``max_rate`` (1/s) and optionally smoothed
+    (new = smoothing · old + (1 − smoothing) · servo).
+    """
+    gain: float = 0.05
+    max_rate: float = 1.0
+    smoothing: float = 0.0
+
+    def __post_init__(self):
+        if not (0 < self.gain <= 1):
+            raise ValueError(f"servo gain must be in (0, 1], got {self.gain!r}")
+        if not (self.max_rate > 0 and math.isfinite(self.max_rate)):
+            raise ValueError(f"servo max_rate must be finite and > 0 1/s, got {self.max_rate!r}")
+        if not (0 <= self.smoothing < 1):
+            raise ValueError(f"servo smoothing must be in [0, 1), got {self.smoothing!r}")
+
+
+def critical_time_step(particles: Particles, law: ContactLaw) -> float:
+    """Stability limit of the explicit scheme, s: min over particles of √(m/kn) and
+    √(I/(ks r²)) for the stiffest contact, reduced for dashpots by 2(√(1+ζ²) − ζ) when that
+    is below one (central-difference limit of a damped oscillator)."""
+    kn, ks = law.max_stiffness(float(particles.radius.max()))
+    m = particles.mass
+    inertia = particles.inertia
+    r = particles.radius
+    t = min(float(np.min(np.sqrt(m / kn))), float(np.min(np.sqrt(inertia / (ks * r * r)))))
+    a = law.to_array()
+    zeta = max(a[LAW_ZETA_N], a[LAW_ZETA_T])
+    return t * min(1.0, 2.0 * (math.sqrt(1.0 + zeta * zeta) - zeta))
+
+
+class Simulation:
+    """A DEM packing in a deformable periodic cell.
+
+    Parameters
+    ----------
+    particles : Particles
+    cell : (3, 3) array, columns are the cell vectors, m
+    law : ContactLaw
+    local_damping : Cundall local (non-viscous) damping coefficient in [0, 1)
+    dt : time step, s; default ``safety`` × ``critical_time_step``; above the critical
+        step it is refused
+    safety : fraction of the critical step used when ``dt`` is not given, in (0, 1]
+    skin : Verlet skin, m; default 0.3 × mean radius
+    threads : Numba threads for the force loops (results do not depend on it)
+    """
+
+    def __init__(self, particles: Particles, cell, law: ContactLaw | None = None, *,
+                 local_damping: float = 0.0, dt: float | None = None, safety: float = 0.25,
+                 skin: float | None = None, threads: int | None = None,
+                 servo: ServoSettings | None = None, sort: bool = True):
+        law = law or ContactLaw()
+        if not isinstance(particles, Particles):
+            raise TypeError("particles must be a dem.Particles")
+        dim = particles.dim
+        h = _validate_cell(cell, dim)
+        if not (0 <= local_damping < 1):
+            raise ValueError(f"local_damping must be in [0, 1), got {local_damping!r}")
+        if not (0 < safety <= 1):
+            raise ValueError(f"safety must be in (0, 1], got {safety!r}")
+        self.dt_critical = critical_time_step(particles, law)
+        if dt is None:
+            dt = safety * self.dt_critical
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
+        if dt > self.dt_critical:
+            raise ValueError(f"dt = {dt:.4g} s is above the stability limit: dt must be in "
+                             f"(0, {self.dt_critical:.4g}] s for this packing and contact law")
+        rmean = float(particles.radius.mean())
+        skin = 0.3 * rmean if skin is None else float(skin)
+        if not (math.isfinite(skin) and skin > 0):
+            raise ValueError(f"skin must be finite and > 0 m, got {skin!r}")
+        self.threads = threads
+        if threads is not None:
+            if not (1 <= threads <= numba.config.NUMBA_NUM_THREADS):
+                raise ValueError(f"threads must be in [1, {numba.config.NUMBA_NUM_THREADS}]")
+        if sort:
+            order = spatial_order(particles.positions, h)
+            particles = Particles(dim, *(np.ascontiguousarray(getattr(particles, f)[order]) for f in
+                                         ("positions", "radius", "density", "velocities",
+                                          "angular_velocities")))
+        self.particles = particles
+        self.dim = dim
+        self.law = law
+        self.dt = float(dt)
+        self.skin = skin
+        self.local_damping = float(local_damping)
+        self.servo = servo or ServoSettings()
+        n = particles.n
+        pdat = np.zeros((n, PCOLS))
+        pdat[:, 0:3] = particles.positions
+        pdat[:, PR] = particles.radius
+        pdat[:, PV:PV + 3] = particles.velocities
+        pdat[:, PM] = particles.mass
+        pdat[:, PW:PW + 3] = particles.angular_velocities
+        pdat[:, PI] = particles.inertia
+        cap = max(64, 8 * n)
+        a = dict(
+            pdat=pdat,
+            inv=np.column_stack([1.0 / particles.mass, 1.0 / particles.inertia]),
+            frc=np.zeros((n, 6)),
+            disp=np.zeros((n, 3)),
+            pair_off=np.zeros(n + 1, np.int64),
+            adj_off=np.zeros(n + 1, np.int64),
+            new_off=np.zeros(n + 1, np.int64),
+            h=h.copy(), h0=h.copy(), hbuild=h.copy(), hstart=h.copy(),
+            lgrad=np.zeros((3, 3)),
+            mode=np.zeros((3, 3), np.int64),
+            target=np.zeros((3, 3)),
+            rate=np.zeros((3, 3)),
+            spar=np.zeros(K.S_SIZE),
+            acc=np.zeros(K.A_SIZE),
+        )
+        a.update(self._pair_arrays(cap))
+        a["acc"][K.A_VOL] = _volume(h, dim)
+        a["acc"][K.A_REBUILD] = 1.0
+        self._a = a
+        self._set_servo_params()
+        self.wall_time = 0.0
+
+    # ------------------------------------------------------------------ internals
+    @staticmethod
+    def _pair_arrays(cap):
+        return dict(pij=np.zeros((cap, 3), np.int32), hist=np.zeros((cap, 6)),
+                    out=np.zeros((cap, 12)), adj=np.zeros(2 * cap, np.int32),
+                    new_ij=np.zeros((cap, 3), np.int32), new_hist=np.zeros((cap, 6)))
+
+    def _grow(self, needed):
+        a = self._a
+        cap = int(needed * 1.3) + 64
+        new = self._pair_arrays(cap)
+        npairs = int(a["acc"][K.A_NPAIRS])
+        for k in ("pij", "hist", "out"):
+            new[k][:npairs] = a[k][:npairs]
+        new["adj"][:2 * npairs] = a["adj"][:2 * npairs]
+        a.update(new)
+
+    def _set_servo_params(self):
+        sp = self._a["spar"]
+        sp[K.S_GAIN] = self.servo.gain
+        sp[K.S_MAXRATE] = self.servo.max_rate
+        sp[K.S_SMOOTH] = self.servo.smoothing
+
+    # ------------------------------------------------------------------ control
+    def _component(self, name):
+        if name not in COMPONENTS or (self.dim == 2 and name not in COMPONENTS_2D):
+            allowed = COMPONENTS_2D if self.dim == 2 else tuple(COMPONENTS)
+            raise ValueError(f"unknown stress/strain component {name!r}: allowed {allowed}")
+        return COMPONENTS[name]
+
+    def control(self, strain_rate=None, stress=None, *, mean_stress=None,
+                constant_volume=(), servo: ServoSettings | None = None):
+        """Set how each cell component is driven from now on.
+
+        strain_rate : {component: rate} compression-positive strain rates, 1/s (shear:
+            engineering γ̇, simple-shear kinematics). Components not named anywhere are held
+            at zero strain rate.
+        stress : {component: target} stress targets, Pa, compression positive.
+        mean_stress : hold p at this value (Pa, > 0) by shifting all stress-controlled
+            normal components together (their differences stay as given in ``stress``).
+        constant_volume : normal components that take up the volume change so that the
+            cell volume is constant to round-off.
+        """
+        strain_rate = dict(strain_rate or {})
+        stress = dict(stress or {})
+        a = self._a
+        mode = np.zeros((3, 3), np.int64)
+        target = np.zeros((3, 3))
+        rate = np.zeros((3, 3))
+        seen = {}
+        for kind, d in (("strain_rate", strain_rate), ("stress", stress)):
+            for name, value in d.items():
+                ia, ib = self._component(name)
+                if name in seen:
+                    raise ValueError(f"component {name} is given twice ({seen[name]} and {kind})")
+                seen[name] = kind
+                value = float(value)
+                if not math.isfinite(value):
+                    raise ValueError(f"{kind}[{name}] must be finite, got {value!r}")
+                if kind == "strain_rate":
+                    rate[ia, ib] = -value
+                else:
+                    if ia == ib and value <= 0 and mean_stress is None:
+                        raise ValueError(f"stress target {name} must be > 0 Pa (compression "
+                                         f"positive), got {value!r}")
+                    mode[ia, ib] = mode[ib, ia] = K.MODE_STRESS
+                    target[ia, ib] = target[ib, ia] = value
+        for name in constant_volume:
+            ia, ib = self._component(name)
+            if ia != ib:
+                raise ValueError(f"constant_volume takes normal components, got {name!r}")
+            if name in seen:
+                raise ValueError(f"component {name} is already {seen[name]}-controlled")
+            mode[ia, ia] = K.MODE_VOLUME
+        if constant_volume and all(mode[i, i] == K.MODE_VOLUME for i in range(self.dim)):
+            raise ValueError("constant_volume: at least one normal component must be prescribed")
+        sp = a["spar"]
+        if mean_stress is not None:
+            if not (math.isfinite(mean_stress) and mean_stress > 0):
+                raise ValueError(f"mean_stress must be finite and > 0 Pa, got {mean_stress!r}")
+            if not any(mode[i, i] == K.MODE_STRESS for i in range(self.dim)):
+                raise ValueError("mean_stress needs at least one stress-controlled normal component")
+            sp[K.S_CONSTP] = 1.0
+            sp[K.S_PTARGET] = mean_stress
+        else:
+            sp[K.S_CONSTP] = 0.0
+            diag = [target[i, i] for i in range(self.dim) if mode[i, i] == K.MODE_STRESS]
+            sp[K.S_PTARGET] = float(np.mean(diag)) if diag else 0.0
+        if servo is not None:
+            self.servo = servo
+            self._set_servo_params()
+        a["mode"][:] = mode
+        a["target"][:] = target
+        a["rate"][:] = rate
+
+    # ------------------------------------------------------------------ running
+    def run(self, steps: int, *, until=None, progress: bool = False, chunk: int = 2000,
+            callback=None) -> str:
+        """Advance up to ``steps`` steps. Returns "done", "stopped" (``until`` met).
+
+        until : None; ("strain", component, value) stop when the compression-positive
+            logarithmic normal strain (measured from the last ``mark_reference``) of a
+            normal component, or the engineering shear strain of a shear component,
+            reaches ``value``; or ("equilibrium", tol_stress, tol_unbalanced): every
+            stress-controlled normal component within tol_stress × p* of its target and
+            the unbalanced-force ratio below tol_unbalanced.
+        callback : called as callback(sim) after every chunk of steps.
+        """
+        if int(steps) != steps or steps < 0:
+            raise ValueError(f"steps must be a non-negative integer, got {steps!r}")
+        steps = int(steps)
+        a = self._a
+        sp = a["spar"]
+        self._set_until(until)
+        if self.threads is not None:
+            numba.set_num_threads(self.threads)
+        bar = None
+        if progress:
+            try:
+                from tqdm.auto import tqdm
+                bar = tqdm(total=steps, unit="step", leave=False)
+            except ImportError:  # progress is a convenience, never a requirement
+                bar = None
+        done = 0
+        status = "done"
+        t0 = _time.perf_counter()
+        try:
+            while done < steps:
+                nstep = min(chunk, steps - done)
+                before = int(a["acc"][K.A_STEP])
+                code = K.advance(nstep, self.dim, self.dt, self.skin, self.local_damping,
+                                 self.law.to_array(), a["pdat"], a["inv"], a["frc"], a["disp"],
+                                 a["pij"], a["hist"], a["out"], a["adj"], a["pair_off"],
+                                 a["adj_off"], a["new_ij"], a["new_hist"], a["new_off"],
+                                 a["h"], a["hstart"], a["hbuild"], a["lgrad"], a["mode"],
+                                 a["target"], a["rate"], sp, a["acc"])
+                ran = int(a["acc"][K.A_STEP]) - before
+                done += ran
+                if bar is not None:
+                    bar.update(ran)
+                if code == 1:
+                    self._grow(int(a["acc"][K.A_REBUILD]))
+                    continue
+                if code == 3:
+                    raise FloatingPointError(
+                        f"non-finite state at step {int(a['acc'][K.A_STEP])}: the time step "
+                        f"{self.dt:.3g} s is too large for the loading, or the input is bad")
+                if callback is not None:
+                    callback(self)
+                if code == 2:
+                    status = "stopped"
+                    break
+        finally:
+            if bar is not None:
+                bar.close()
+            self.wall_time += _time.perf_counter() - t0
+            sp[K.S_STOPMODE] = K.STOP_NONE
+        return status
+
+    def _set_until(self, until):
+        sp = self._a["spar"]
+        sp[K.S_STOPMODE] = K.STOP_NONE
+        if until is None:
+            return
+        kind = until[0]
+        if kind == "strain":
+            _, name, value = until
+            ia, ib = self._component(name)
+            value = float(value)
+            if ia == ib:
+                cur = self.strain()[ia, ia]
+                sp[K.S_STOPMODE] = K.STOP_NORMAL_STRAIN
+            else:
+                # engineering shear strain, compression positive: γ = −F[a, b]
+                cur = self.shear_strain(name)
+                sp[K.S_STOPMODE] = K.STOP_SHEAR_STRAIN
+                value = -value
+                cur = -cur
+            sp[K.S_STOPA] = ia
+            sp[K.S_STOPB] = ib
+            sp[K.S_STOPVAL] = value
+            sp[K.S_STOPDIR] = 1.0 if value >= cur else -1.0
+        elif kind == "equilibrium":
+            _, tol_p, tol_u = until
+            if not (tol_p > 0 and tol_u > 0):
+                raise ValueError("equilibrium tolerances must be > 0")
+            if sp[K.S_PTARGET] <= 0:
+                raise ValueError("equilibrium needs stress-controlled components")
+            sp[K.S_STOPMODE] = K.STOP_EQUILIBRIUM
+            sp[K.S_TOLP] = tol_p
+            sp[K.S_TOLUNB] = tol_u
+        else:
+            raise ValueError(f"until must be ('strain', comp, value) or "
+                             f"('equilibrium', tol_stress, tol_unbalanced), got {until!r}")
+
+    def compact(self, p0: float, *, tol_stress: float = 0.005, tol_unbalanced: float = 0.01,
+                max_steps: int = 2_000_000, progress: bool = False) -> str:
+        """Isotropic compaction (or swelling) to mean stress p0 (Pa) under stress control."""
+        comps = COMPONENTS_2D[:2] if self.dim == 2 else ("11", "22", "33")
+        self.control(stress={c: p0 for c in comps})
+        return self.run(max_steps, until=("equilibrium", tol_stress, tol_unbalanced),
+                        progress=progress)
+
+    def mark_reference(self):
+        """Measure strains from the current cell from now on (start of a test)."""
+        self._a["hstart"][:] = self._a["h"]
+
+    def set_friction(self, mu: float):
+        self.law = self.law.with_friction(mu)
+
+    # ------------------------------------------------------------------ measures
+    @property
+    def n(self) -> int:
+        return self.particles.n
+
+    @property
+    def step(self) -> int:
+        return int(self._a["acc"][K.A_STEP])
+
+    @property
+    def time(self) -> float:
+        return float(self._a["acc"][K.A_TIME])
+
+    @property
+    def cell(self) -> np.ndarray:
+        return self._a["h"].copy()
+
+    @property
+    def volume(self) -> float:
+        return float(self._a["acc"][K.A_VOL])
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self._a["pdat"][:, 0:3].copy()
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """Fluctuating velocities (about the affine field), m/s."""
+        return self._a["pdat"][:, PV:PV + 3].copy()
+
+    @property
+    def angular_velocities(self) -> np.ndarray:
+        return self._a["pdat"][:, PW:PW + 3].copy()
+
+    @property
+    def radius(self) -> np.ndarray:
+        return self._a["pdat"][:, PR].copy()
+
+    @property
+    def velocity_gradient(self) -> np.ndarray:
+        return self._a["lgrad"].copy()
+
+    @property
+    def stress(self) -> np.ndarray:
+        """Love–Weber contact stress of the last step, Pa, compression positive."""
+        return self._a["acc"][K.A_STRESS:K.A_STRESS + 9].reshape(3, 3).copy()
+
+    def kinetic_stress(self) -> np.ndarray:
+        """(1/V) Σ m v'⊗v' of the fluctuating velocities, Pa (add it for the total stress)."""
+        p = self._a["pdat"]
+        v = p[:, PV:PV + 3]
+        return (p[:, PM, None] * v).T @ v / self.volume
+
+    def strain(self, kind: str = "log") -> np.ndarray:
+        """Cell strain since ``mark_reference`` (compression positive): "log" or "engineering"."""
+        f = {"log": log_strain, "engineering": engineering_strain}.get(kind)
+        if f is None:
+            raise ValueError(f"strain kind must be 'log' or 'engineering', got {kind!r}")
+        return f(self._a["h"], self._a["hstart"])
+
+    def shear_strain(self, name: str = "13") -> float:
+        """Engineering shear strain γ_ab = −F[a, b] (compression-positive convention)."""
+        ia, ib = self._component(name)
+        f = self._a["h"] @ np.linalg.inv(self._a["hstart"])
+        return float(-(f[ia, ib] + f[ib, ia]))
+
+    @property
+    def porosity(self) -> float:
+        return 1.0 - self.particles.solid_volume / self.volume
+
+    @property
+    def void_ratio(self) -> float:
+        return self.volume / self.particles.solid_volume - 1.0
+
+    def coordination(self) -> dict:
+        """Z = 2C/N, mechanical Zm = (2C − N1)/(N − N0 − N1) (Thornton 2000), contacts C."""
+        net = self.contacts()
+        n = self.n
+        c = net.n_contacts
+        deg = np.bincount(np.concatenate([net.i, net.j]), minlength=n)
+        n0 = int(np.sum(deg == 0))
+        n1 = int(np.sum(deg == 1))
+        zm = (2 * c - n1) / (n - n0 - n1) if n - n0 - n1 > 0 else 0.0
+        return {"Z": 2 * c / n, "Zm": zm, "contacts": c, "rattlers": n0 + n1,
+                "sliding": int(self._a["acc"][K.A_SLIP])}
+
+    @property
+    def unbalanced_force(self) -> float:
+        """mean |net force on a particle| / mean |contact force| of the last step."""
+        return float(self._a["acc"][K.A_UNBAL])
+
+    def energy(self) -> dict:
+        """Energy audit, J (2D: J per metre of thickness).
+
+        balance = kinetic + elastic + dissipated − boundary_work − (initial total); it
+        should stay a small fraction of the boundary work.
+        """
+        acc = self._a["acc"]
+        e = {"kinetic_translational": acc[K.A_KE_T], "kinetic_rotational": acc[K.A_KE_R],
+             "elastic": acc[K.A_E_EL], "friction": acc[K.A_D_FRIC],
+             "viscous": acc[K.A_D_VISC], "local_damping": acc[K.A_D_DAMP],
+             "boundary_work": acc[K.A_W]}
+        e = {k: float(v) for k, v in e.items()}
+        e["total"] = (e["kinetic_translational"] + e["kinetic_rotational"] + e["elastic"]
+                      + e["friction"] + e["viscous"] + e["local_damping"] - e["boundary_work"])
+        return e
+
+    def contacts(self) -> ContactNetwork:
+        """Snapshot of the force-carrying contacts (overlapping pairs) of the last step."""
+        a = self._a
+        npairs = int(a["acc"][K.A_NPAIRS])
+        pij = a["pij"][:npairs]
+        out = a["out"][:npairs]
+        h = a["h"]
+        pdat = a["pdat"]
+        # forces belong to the step's start positions; the branch vectors are taken from
+        # the current (one step later) positions, a relative difference of order v dt / r
+        k = pij[:, 2].astype(np.int64)
+        kv = np.stack([k // 9 - 1, (k // 3) % 3 - 1, k % 3 - 1], axis=1)
+        l = pdat[pij[:, 1], 0:3] - pdat[pij[:, 0], 0:3] + kv @ h.T
+        d = np.linalg.norm(l, axis=1)
+        touching = np.any(out[:, :3] != 0, axis=1)  # the kernel zeroes separated pairs
+        l = l[touching]
+        nrm = l / d[touching, None]
+        f = out[touching, :3]
+        fn = np.einsum("ij,ij->i", f, nrm)
+        ft = f - fn[:, None] * nrm
+        return ContactNetwork(dim=self.dim, i=pij[touching, 0].astype(np.int64),
+                              j=pij[touching, 1].astype(np.int64), normal=nrm, branch=l, fn=fn,
+                              ft=ft, mu=self.law.mu, radius=pdat[:, PR].copy(),
+                              positions=pdat[:, 0:3].copy(), cell=h.copy(), stress=self.stress,
+                              strain=self.strain(), meta={"step": self.step, "time": self.time})
+
+    # ------------------------------------------------------------------ checkpoints
+    def save_checkpoint(self, path) -> Path:
+        """Whole state (bodies, pairs with their tangential history, cell, servo, energy
+        accumulators, time) to one .npz; ``load_checkpoint`` continues bit-identically."""
+        path = Path(path)
+        meta = {"dim": self.dim, "dt": self.dt, "dt_critical": self.dt_critical, "skin": self.skin,
+                "local_damping": self.local_damping, "threads": self.threads,
+                "servo": asdict(self.servo), "law": self.law.to_dict(),
+                "wall_time": self.wall_time}
+        p = self.particles
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez(tmp, meta=json.dumps(meta), p_positions=p.positions, p_radius=p.radius,
+                 p_density=p.density, p_vel=p.velocities, p_ang=p.angular_velocities,
+                 **self._a)
+        tmp.replace(path)  # atomic: a crash never leaves a half-written checkpoint
+        return path
+
+    @classmethod
+    def load_checkpoint(cls, path, law: ContactLaw | None = None) -> "Simulation":
+        """Restore a checkpoint. ``law`` must be the ContactLaw it was saved with (its
+        packed form is checked); by default a law is rebuilt from the packed parameters."""
+        with np.load(path, allow_pickle=False) as d:
+            meta = json.loads(str(d["meta"]))
+            parts = Particles(meta["dim"], d["p_positions"], d["p_radius"], d["p_density"],
+                              d["p_vel"], d["p_ang"])
+            arrays = {k: d[k].copy() for k in d.files if k != "meta" and not k.startswith("p_")}
+        if law is None:
+            law = ContactLaw.from_dict(meta["law"])
+        elif law.to_dict() != meta["law"]:
+            raise ValueError("law differs from the one stored in the checkpoint")
+        sim = cls.__new__(cls)
+        sim.particles = parts
+        sim.dim = meta["dim"]
+        sim.law = law
+        sim.dt = meta["dt"]
+        sim.dt_critical = meta["dt_critical"]
+        sim.skin = meta["skin"]
+        sim.local_damping = meta["local_damping"]
+        sim.threads = meta["threads"]
+        sim.servo = ServoSettings(**meta["servo"])
+        sim.wall_time = meta["wall_time"]
+        sim._a = arrays
+        return sim

@@ -1,0 +1,436 @@
+"""The time-stepping kernel: many steps per call, all in Numba.
+
+One call of ``advance`` runs up to ``nsteps`` steps of
+
+1. neighbour-list rebuild when the skin criterion says so (serial, rare);
+2. pair forces — parallel over fixed chunks of pairs, each pair writing its own row, so
+   there are no races; the chunk partial sums (stress, energies, counts) are added in a
+   fixed order, so the result does not depend on the number of threads;
+3. per-particle reduction of the pair forces through a CSR adjacency list fused with the
+   leapfrog update of translation and rotation, Cundall local damping, and the affine
+   motion x ← (I + L dt) x + v' dt (velocities are fluctuations about the affine field);
+4. the cell servo, which sets the velocity gradient L for the next step;
+5. the cell update H ← (I + L dt) H and the energy audit.
+
+The energy audit is consistent with the leapfrog scheme: kinetic energy at step n is
+½ m v_{n−½}·v_{n+½} and boundary work is the trapezoidal rule on V σ : L, which makes the
+balance exact for linear springs apart from contact onset/release within a step.
+
+Status codes returned: 0 done, 1 pair capacity exceeded (grow and call again),
+2 stop condition met, 3 non-finite state (the step is not taken further).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .contact import pair_force, LAW_HERTZ, LAW_KN, LAW_KN_PER_R, LAW_ESTAR
+from .neighbors import (PR, PV, PM, PW, PI, build_pairs, build_adjacency, image_shifts,
+                        inverse3, wrap_positions)
+
+# accumulator layout (float64 vector ``acc``)
+A_STEP, A_TIME, A_KE_T, A_KE_R, A_E_EL, A_D_FRIC, A_D_VISC, A_D_DAMP, A_W = range(9)
+A_NC, A_SUMFC, A_SUMFI, A_MAXD2, A_VOL, A_NREB, A_REBUILD, A_NPAIRS = range(9, 17)
+A_STRESS = 17          # 9 entries, Love–Weber stress (compression positive), row major
+A_VSPREV = 26          # 9 entries, V σ of the previous step (trapezoidal boundary work)
+A_STIFF = 35           # 3 entries, (1/V) Σ kn n_a² l_a², Pa
+A_SLIP = 38            # contacts at |f_t| >= 0.99 mu f_n
+A_UNBAL = 39           # unbalanced-force ratio  mean|F_i| / mean|f_c|
+A_SIZE = 48
+
+# servo parameter vector ``spar``
+S_GAIN, S_MAXRATE, S_SMOOTH, S_CONSTP, S_PTARGET = range(5)
+S_STOPMODE, S_STOPA, S_STOPB, S_STOPVAL, S_STOPDIR, S_TOLP, S_TOLUNB = range(5, 12)
+S_SIZE = 16
+
+# component control modes
+MODE_RATE, MODE_STRESS, MODE_VOLUME = 0, 1, 2
+# stop modes
+STOP_NONE, STOP_NORMAL_STRAIN, STOP_SHEAR_STRAIN, STOP_EQUILIBRIUM = 0, 1, 2, 3
+
+PAIR_CHUNK = 512
+PART_CHUNK = 256
+NACC = 20  # per-chunk partial sums
+
+
+@njit(cache=True)
+def _servo(acc, h, h0, lgrad, mode, target, rate, spar, dim, dt):
+    """Velocity gradient for the next step from the current stress and the control mode."""
+    vol = acc[A_VOL]
+    gain = spar[S_GAIN]
+    maxrate = spar[S_MAXRATE]
+    beta = spar[S_SMOOTH]
+    # stress targets, possibly shifted together to hold the mean stress
+    tg = target.copy()
+    if spar[S_CONSTP] > 0.0:
+        ns = 0
+        rest = dim * spar[S_PTARGET]
+        for a in range(dim):
+            if mode[a, a] == MODE_STRESS:
+                ns += 1
+                rest -= target[a, a]
+            else:
+                rest -= acc[A_STRESS + 4 * a]
+        if ns > 0:
+            c = rest / ns
+            for a in range(dim):
+                if mode[a, a] == MODE_STRESS:
+                    tg[a, a] = target[a, a] + c
+    new = np.zeros((3, 3))
+    for a in range(3):
+        for b in range(3):
+            m = mode[a, b]
+            if m == MODE_RATE:
+                new[a, b] = rate[a, b]
+            elif m == MODE_STRESS:
+                if a == b:
+                    k = acc[A_STIFF + a]
+                else:
+                    k = 0.25 * (acc[A_STIFF + a] + acc[A_STIFF + b])
+                err = acc[A_STRESS + 3 * a + b] - tg[a, b]
+                if k > 0.0:
+                    r = gain * err / (k * dt)
+                else:
+                    r = maxrate if err > 0 else -maxrate
+                if a != b:
+                    r *= 0.5
+                r = beta * lgrad[a, b] + (1.0 - beta) * r
+                if r > maxrate:
+                    r = maxrate
+                elif r < -maxrate:
+                    r = -maxrate
+                new[a, b] = r
+    # constant volume: the free normal components share the volume change exactly
+    nv = 0
+    prod = 1.0
+    for a in range(dim):
+        if mode[a, a] == MODE_VOLUME:
+            nv += 1
+        else:
+            prod *= 1.0 + new[a, a] * dt
+    if nv > 0:
+        x = (math.pow(1.0 / prod, 1.0 / nv) - 1.0) / dt
+        for a in range(dim):
+            if mode[a, a] == MODE_VOLUME:
+                new[a, a] = x
+    for a in range(3):
+        for b in range(3):
+            lgrad[a, b] = new[a, b]
+    return tg
+
+
+@njit(cache=True)
+def _stop_reached(acc, h, h0, mode, tg, spar, dim):
+    sm = int(spar[S_STOPMODE])
+    if sm == STOP_NONE:
+        return False
+    if sm == STOP_NORMAL_STRAIN:
+        a = int(spar[S_STOPA])
+        l = math.sqrt(h[0, a] ** 2 + h[1, a] ** 2 + h[2, a] ** 2)
+        l0 = math.sqrt(h0[0, a] ** 2 + h0[1, a] ** 2 + h0[2, a] ** 2)
+        eps = -math.log(l / l0)
+        return (eps - spar[S_STOPVAL]) * spar[S_STOPDIR] >= 0.0
+    if sm == STOP_SHEAR_STRAIN:
+        a = int(spar[S_STOPA])
+        b = int(spar[S_STOPB])
+        h0i = np.empty((3, 3))
+        inverse3(h0, h0i)
+        f = 0.0
+        for k in range(3):
+            f += h[a, k] * h0i[k, b]
+        return (f - spar[S_STOPVAL]) * spar[S_STOPDIR] >= 0.0
+    # equilibrium of the stress-controlled components and small unbalanced force
+    pt = spar[S_PTARGET]
+    for a in range(dim):
+        if mode[a, a] == MODE_STRESS:
+            if abs(acc[A_STRESS + 4 * a] - tg[a, a]) > spar[S_TOLP] * pt:
+                return False
+    return acc[A_UNBAL] < spar[S_TOLUNB] and acc[A_NC] > 0
+
+
+@njit(parallel=True, cache=True)
+def advance(nsteps, dim, dt, skin, damp, law,
+            pdat, inv, frc, disp,
+            pij, hist, out, adj, pair_off, adj_off,
+            new_ij, new_hist, new_off,
+            h, h0, hbuild, lgrad, mode, target, rate, spar, acc):
+    n = pdat.shape[0]
+    table = np.empty((27, 3))
+    hb_inv = np.empty((3, 3))
+    tmp = np.empty((3, 3))
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, pdat[i, PR])
+    lmax = 2.0 * rmax + skin
+    nchunk_part = (n + PART_CHUNK - 1) // PART_CHUNK
+    cpart = np.zeros((nchunk_part, 8))
+    for step in range(nsteps):
+        # ---- neighbour list -------------------------------------------------------
+        inverse3(hbuild, hb_inv)
+        fnorm = 0.0
+        for a in range(3):
+            for b in range(3):
+                s = 0.0
+                for k in range(3):
+                    s += h[a, k] * hb_inv[k, b]
+                if a == b:
+                    s -= 1.0
+                fnorm += s * s
+        if acc[A_REBUILD] > 0.0 or 2.0 * math.sqrt(acc[A_MAXD2]) + math.sqrt(fnorm) * lmax > skin:
+            hinv = np.empty((3, 3))
+            inverse3(h, hinv)
+            wrap_positions(pdat, h, hinv, dim)
+            npairs_old = int(acc[A_NPAIRS])
+            cnt = build_pairs(pdat, h, dim, skin, pij, hist, pair_off, new_ij, new_hist, new_off)
+            if cnt > new_ij.shape[0]:
+                # keep the rebuild pending; A_REBUILD carries the capacity needed
+                acc[A_NPAIRS] = npairs_old
+                acc[A_REBUILD] = float(cnt)
+                return 1
+            for p in range(cnt):
+                for c in range(3):
+                    pij[p, c] = new_ij[p, c]
+                for c in range(6):
+                    hist[p, c] = new_hist[p, c]
+            for i in range(n + 1):
+                pair_off[i] = new_off[i]
+            build_adjacency(pij, cnt, n, adj_off, adj)
+            acc[A_NPAIRS] = cnt
+            acc[A_REBUILD] = 0.0
+            acc[A_NREB] += 1.0
+            acc[A_MAXD2] = 0.0
+            for i in range(n):
+                disp[i, 0] = 0.0
+                disp[i, 1] = 0.0
+                disp[i, 2] = 0.0
+            for a in range(3):
+                for b in range(3):
+                    hbuild[a, b] = h[a, b]
+        npairs = int(acc[A_NPAIRS])
+        image_shifts(h, table)
+
+        # ---- pair forces ------------------------------------------------------------
+        nchunk = (npairs + PAIR_CHUNK - 1) // PAIR_CHUNK
+        cacc = np.zeros((nchunk, NACC))
+        l00, l01, l02 = lgrad[0, 0], lgrad[0, 1], lgrad[0, 2]
+        l10, l11, l12 = lgrad[1, 0], lgrad[1, 1], lgrad[1, 2]
+        l20, l21, l22 = lgrad[2, 0], lgrad[2, 1], lgrad[2, 2]
+        hertz = law[LAW_HERTZ] > 0.0
+        mu = law[7]
+        for c in prange(nchunk):
+            p0 = c * PAIR_CHUNK
+            p1 = min(npairs, p0 + PAIR_CHUNK)
+            loc = cacc[c]
+            for p in range(p0, p1):
+                i = pij[p, 0]
+                j = pij[p, 1]
+                k = pij[p, 2]
+                lx = pdat[j, 0] - pdat[i, 0] + table[k, 0]
+                ly = pdat[j, 1] - pdat[i, 1] + table[k, 1]
+                lz = pdat[j, 2] - pdat[i, 2] + table[k, 2]
+                dvx = pdat[j, PV] - pdat[i, PV] + l00 * lx + l01 * ly + l02 * lz
+                dvy = pdat[j, PV + 1] - pdat[i, PV + 1] + l10 * lx + l11 * ly + l12 * lz
+                dvz = pdat[j, PV + 2] - pdat[i, PV + 2] + l20 * lx + l21 * ly + l22 * lz
+                ri = pdat[i, PR]
+                rj = pdat[j, PR]
+                fne = pair_force(law, dt, lx, ly, lz, ri, rj, pdat[i, PM], pdat[j, PM],
+                                 dvx, dvy, dvz,
+                                 pdat[i, PW], pdat[i, PW + 1], pdat[i, PW + 2],
+                                 pdat[j, PW], pdat[j, PW + 1], pdat[j, PW + 2],
+                                 hist, p, out)
+                if fne == -1.0:
+                    continue
+                fx = out[p, 0]
+                fy = out[p, 1]
+                fz = out[p, 2]
+                loc[0] += fx * lx
+                loc[1] += fx * ly
+                loc[2] += fx * lz
+                loc[3] += fy * lx
+                loc[4] += fy * ly
+                loc[5] += fy * lz
+                loc[6] += fz * lx
+                loc[7] += fz * ly
+                loc[8] += fz * lz
+                loc[9] += out[p, 9]
+                loc[10] += out[p, 10]
+                loc[11] += out[p, 11]
+                loc[12] += 1.0
+                loc[13] += math.sqrt(fx * fx + fy * fy + fz * fz)
+                d = math.sqrt(lx * lx + ly * ly + lz * lz)
+                rs = ri * rj / (ri + rj)
+                if hertz:
+                    kn = 2.0 * law[LAW_ESTAR] * math.sqrt(rs * (ri + rj - d))
+                else:
+                    kn = law[LAW_KN] + law[LAW_KN_PER_R] * 2.0 * rs
+                inv_d2 = 1.0 / (d * d)
+                loc[14] += kn * lx * lx * lx * lx * inv_d2
+                loc[15] += kn * ly * ly * ly * ly * inv_d2
+                loc[16] += kn * lz * lz * lz * lz * inv_d2
+                hs2 = hist[p, 0] ** 2 + hist[p, 1] ** 2 + hist[p, 2] ** 2
+                lim = 0.99 * mu * max(fne, 0.0)
+                if fne > 0.0 and hs2 > 0.0 and hs2 >= lim * lim:
+                    loc[17] += 1.0
+        tot = np.zeros(NACC)
+        for c in range(nchunk):
+            for q in range(NACC):
+                tot[q] += cacc[c, q]
+        vol = acc[A_VOL]
+        for q in range(9):
+            acc[A_STRESS + q] = tot[q] / vol
+        acc[A_E_EL] = tot[9]
+        acc[A_D_FRIC] += tot[10]
+        acc[A_D_VISC] += tot[11]
+        acc[A_NC] = tot[12]
+        acc[A_SUMFC] = tot[13]
+        for a in range(3):
+            acc[A_STIFF + a] = tot[14 + a] / vol
+        acc[A_SLIP] = tot[17]
+        # boundary work over the last interval, trapezoidal: -(Vσ_prev + Vσ)/2 : L_prev dt
+        w = 0.0
+        for a in range(3):
+            for b in range(3):
+                w -= 0.5 * (acc[A_VSPREV + 3 * a + b] + tot[3 * a + b]) * lgrad[a, b] * dt
+                acc[A_VSPREV + 3 * a + b] = tot[3 * a + b]
+        if acc[A_STEP] > 0:
+            acc[A_W] += w
+
+        # ---- servo: velocity gradient for the interval n -> n+1 ---------------------
+        tg = _servo(acc, h, h0, lgrad, mode, target, rate, spar, dim, dt)
+        l00, l01, l02 = lgrad[0, 0], lgrad[0, 1], lgrad[0, 2]
+        l10, l11, l12 = lgrad[1, 0], lgrad[1, 1], lgrad[1, 2]
+        l20, l21, l22 = lgrad[2, 0], lgrad[2, 1], lgrad[2, 2]
+
+        # ---- reduce forces per particle and integrate -------------------------------
+        for c in prange(nchunk_part):
+            i0 = c * PART_CHUNK
+            i1 = min(n, i0 + PART_CHUNK)
+            ket = 0.0
+            ker = 0.0
+            dd = 0.0
+            sumf = 0.0
+            dmax = 0.0
+            for i in range(i0, i1):
+                fx = 0.0
+                fy = 0.0
+                fz = 0.0
+                tx = 0.0
+                ty = 0.0
+                tz = 0.0
+                for e in range(adj_off[i], adj_off[i + 1]):
+                    q = adj[e]
+                    p = q >> 1
+                    if q & 1:
+                        fx += out[p, 0]
+                        fy += out[p, 1]
+                        fz += out[p, 2]
+                        tx += out[p, 6]
+                        ty += out[p, 7]
+                        tz += out[p, 8]
+                    else:
+                        fx -= out[p, 0]
+                        fy -= out[p, 1]
+                        fz -= out[p, 2]
+                        tx += out[p, 3]
+                        ty += out[p, 4]
+                        tz += out[p, 5]
+                frc[i, 0] = fx
+                frc[i, 1] = fy
+                frc[i, 2] = fz
+                frc[i, 3] = tx
+                frc[i, 4] = ty
+                frc[i, 5] = tz
+                sumf += math.sqrt(fx * fx + fy * fy + fz * fz)
+                im = inv[i, 0]
+                ii = inv[i, 1]
+                m = pdat[i, PM]
+                mi = pdat[i, PI]
+                x0 = pdat[i, 0]
+                x1 = pdat[i, 1]
+                x2 = pdat[i, 2]
+                d2 = 0.0
+                for a in range(3):
+                    f = frc[i, a]
+                    v = pdat[i, PV + a]
+                    fd = 0.0
+                    if damp > 0.0:
+                        ve = v + 0.5 * f * im * dt
+                        if ve > 0.0:
+                            fd = -damp * abs(f)
+                        elif ve < 0.0:
+                            fd = damp * abs(f)
+                    vn = v + (f + fd) * im * dt
+                    ket += 0.5 * m * v * vn
+                    dd -= fd * 0.5 * (v + vn) * dt
+                    pdat[i, PV + a] = vn
+                    disp[i, a] += vn * dt
+                    d2 += disp[i, a] * disp[i, a]
+                    t = frc[i, 3 + a]
+                    w0 = pdat[i, PW + a]
+                    td = 0.0
+                    if damp > 0.0:
+                        we = w0 + 0.5 * t * ii * dt
+                        if we > 0.0:
+                            td = -damp * abs(t)
+                        elif we < 0.0:
+                            td = damp * abs(t)
+                    wn = w0 + (t + td) * ii * dt
+                    ker += 0.5 * mi * w0 * wn
+                    dd -= td * 0.5 * (w0 + wn) * dt
+                    pdat[i, PW + a] = wn
+                pdat[i, 0] = x0 + (l00 * x0 + l01 * x1 + l02 * x2) * dt + pdat[i, PV] * dt
+                pdat[i, 1] = x1 + (l10 * x0 + l11 * x1 + l12 * x2) * dt + pdat[i, PV + 1] * dt
+                pdat[i, 2] = x2 + (l20 * x0 + l21 * x1 + l22 * x2) * dt + pdat[i, PV + 2] * dt
+                if d2 > dmax:
+                    dmax = d2
+            cpart[c, 0] = ket
+            cpart[c, 1] = ker
+            cpart[c, 2] = dd
+            cpart[c, 3] = sumf
+            cpart[c, 4] = dmax
+        ket = 0.0
+        ker = 0.0
+        dd = 0.0
+        sumf = 0.0
+        dmax = acc[A_MAXD2]
+        for c in range(nchunk_part):
+            ket += cpart[c, 0]
+            ker += cpart[c, 1]
+            dd += cpart[c, 2]
+            sumf += cpart[c, 3]
+            dmax = max(dmax, cpart[c, 4])
+        acc[A_KE_T] = ket
+        acc[A_KE_R] = ker
+        acc[A_D_DAMP] += dd
+        acc[A_SUMFI] = sumf
+        acc[A_MAXD2] = dmax
+        if acc[A_NC] > 0 and acc[A_SUMFC] > 0:
+            acc[A_UNBAL] = (sumf / n) / (acc[A_SUMFC] / acc[A_NC])
+        else:
+            acc[A_UNBAL] = 1.0
+
+        # ---- cell --------------------------------------------------------------------
+        for a in range(3):
+            for b in range(3):
+                s = h[a, b]
+                for k in range(3):
+                    s += lgrad[a, k] * h[k, b] * dt
+                tmp[a, b] = s
+        for a in range(3):
+            for b in range(3):
+                h[a, b] = tmp[a, b]
+        if dim == 3:
+            acc[A_VOL] = abs(h[0, 0] * (h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1])
+                             - h[0, 1] * (h[1, 0] * h[2, 2] - h[1, 2] * h[2, 0])
+                             + h[0, 2] * (h[1, 0] * h[2, 1] - h[1, 1] * h[2, 0]))
+        else:
+            acc[A_VOL] = abs(h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0])
+        acc[A_STEP] += 1.0
+        acc[A_TIME] += dt
+        if not math.isfinite(ket + ker + acc[A_E_EL]):
+            return 3
+        if _stop_reached(acc, h, h0, mode, tg, spar, dim):
+            return 2
+    return 0

@@ -1,0 +1,251 @@
+"""Verlet neighbour list on a periodic (possibly sheared) cell, built with cell lists.
+
+Particles are binned in fractional coordinates s = H⁻¹x. Along each cell vector the
+number of bins is chosen so that a bin is at least one cut-off thick *perpendicular to the
+opposite faces* (thickness V/|a_i × a_j|), so in any cell shape every pair within the
+cut-off lies in adjacent bins. The integer periodic image of each pair is found once per
+build and stored as an index into the 27 image shifts (``image_index``); the force loop
+then needs no rounding at all.
+
+Contact history (tangential force, rolling moment) is carried across a rebuild by looking
+up the pair (i, j) among the old pairs of i, which are stored contiguously (CSR offsets).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# per-particle AoS layout shared with the step kernel
+PX, PR, PV, PM, PW, PI = 0, 3, 4, 7, 8, 11
+PCOLS = 12
+
+
+@njit(cache=True)
+def image_index(kx, ky, kz):
+    return (kx + 1) * 9 + (ky + 1) * 3 + (kz + 1)
+
+
+@njit(cache=True)
+def image_shifts(h, table):
+    """table[k] = H @ (kx, ky, kz) for the 27 integer images."""
+    for kx in range(-1, 2):
+        for ky in range(-1, 2):
+            for kz in range(-1, 2):
+                k = image_index(kx, ky, kz)
+                for a in range(3):
+                    table[k, a] = h[a, 0] * kx + h[a, 1] * ky + h[a, 2] * kz
+
+
+@njit(cache=True)
+def inverse3(h, out):
+    a, b, c = h[0, 0], h[0, 1], h[0, 2]
+    d, e, f = h[1, 0], h[1, 1], h[1, 2]
+    g, hh, i = h[2, 0], h[2, 1], h[2, 2]
+    det = a * (e * i - f * hh) - b * (d * i - f * g) + c * (d * hh - e * g)
+    out[0, 0] = (e * i - f * hh) / det
+    out[0, 1] = (c * hh - b * i) / det
+    out[0, 2] = (b * f - c * e) / det
+    out[1, 0] = (f * g - d * i) / det
+    out[1, 1] = (a * i - c * g) / det
+    out[1, 2] = (c * d - a * f) / det
+    out[2, 0] = (d * hh - e * g) / det
+    out[2, 1] = (b * g - a * hh) / det
+    out[2, 2] = (a * e - b * d) / det
+    return det
+
+
+@njit(cache=True)
+def face_thickness(h, axis):
+    """Distance between the two cell faces spanned by the other two cell vectors."""
+    a1 = (axis + 1) % 3
+    a2 = (axis + 2) % 3
+    cx = h[1, a1] * h[2, a2] - h[2, a1] * h[1, a2]
+    cy = h[2, a1] * h[0, a2] - h[0, a1] * h[2, a2]
+    cz = h[0, a1] * h[1, a2] - h[1, a1] * h[0, a2]
+    vol = abs(h[0, axis] * cx + h[1, axis] * cy + h[2, axis] * cz)
+    return vol / math.sqrt(cx * cx + cy * cy + cz * cz)
+
+
+@njit(cache=True)
+def wrap_positions(pdat, h, hinv, dim):
+    """Map every centre back into the primary cell (fractional coordinates in [0, 1))."""
+    n = pdat.shape[0]
+    for i in range(n):
+        s0 = hinv[0, 0] * pdat[i, 0] + hinv[0, 1] * pdat[i, 1] + hinv[0, 2] * pdat[i, 2]
+        s1 = hinv[1, 0] * pdat[i, 0] + hinv[1, 1] * pdat[i, 1] + hinv[1, 2] * pdat[i, 2]
+        s2 = hinv[2, 0] * pdat[i, 0] + hinv[2, 1] * pdat[i, 1] + hinv[2, 2] * pdat[i, 2]
+        f0 = math.floor(s0)
+        f1 = math.floor(s1)
+        f2 = math.floor(s2) if dim == 3 else 0.0
+        if f0 != 0.0 or f1 != 0.0 or f2 != 0.0:
+            for a in range(3):
+                pdat[i, a] -= h[a, 0] * f0 + h[a, 1] * f1 + h[a, 2] * f2
+
+
+@njit(cache=True)
+def _add_pair(i, j, k, new_ij, new_hist, n, old_ij, old_hist, old_off):
+    if n >= new_ij.shape[0]:
+        return n + 1
+    new_ij[n, 0] = i
+    new_ij[n, 1] = j
+    new_ij[n, 2] = k
+    for c in range(6):
+        new_hist[n, c] = 0.0
+    for q in range(old_off[i], old_off[i + 1]):
+        if old_ij[q, 1] == j:
+            for c in range(6):
+                new_hist[n, c] = old_hist[q, c]
+            break
+    return n + 1
+
+
+@njit(cache=True)
+def build_pairs(pdat, h, dim, skin, old_ij, old_hist, old_off, new_ij, new_hist, new_off):
+    """Rebuild the half pair list (i < j) within r_i + r_j + skin.
+
+    Positions must already be wrapped. Returns the number of pairs found; if that exceeds
+    the capacity of ``new_ij`` nothing past the capacity is written and the caller must
+    grow the arrays and build again.
+    """
+    n = pdat.shape[0]
+    hinv = np.empty((3, 3))
+    inverse3(h, hinv)
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, pdat[i, PR])
+    cut = 2.0 * rmax + skin
+    nb = np.ones(3, np.int64)
+    brute = False
+    for a in range(dim):
+        nb[a] = max(1, int(face_thickness(h, a) / cut))
+        if nb[a] < 3:
+            brute = True
+    count = 0
+    if brute:
+        # small or thin cells: test every pair against every periodic image, keep the nearest
+        kzr = 1 if dim == 3 else 0
+        for i in range(n):
+            new_off[i] = count
+            for j in range(i + 1, n):
+                best = 1e300
+                bk = 0
+                for kx in range(-1, 2):
+                    for ky in range(-1, 2):
+                        for kz in range(-kzr, kzr + 1):
+                            lx = pdat[j, 0] - pdat[i, 0] + h[0, 0] * kx + h[0, 1] * ky + h[0, 2] * kz
+                            ly = pdat[j, 1] - pdat[i, 1] + h[1, 0] * kx + h[1, 1] * ky + h[1, 2] * kz
+                            lz = pdat[j, 2] - pdat[i, 2] + h[2, 0] * kx + h[2, 1] * ky + h[2, 2] * kz
+                            d2 = lx * lx + ly * ly + lz * lz
+                            if d2 < best:
+                                best = d2
+                                bk = image_index(kx, ky, kz)
+                rc = pdat[i, PR] + pdat[j, PR] + skin
+                if best < rc * rc:
+                    count = _add_pair(i, j, bk, new_ij, new_hist, count, old_ij, old_hist, old_off)
+        new_off[n] = count
+        return count
+
+    nbins = nb[0] * nb[1] * nb[2]
+    bin_of = np.empty(n, np.int64)
+    bx = np.empty((n, 3), np.int64)
+    cnt = np.zeros(nbins + 1, np.int64)
+    for i in range(n):
+        for a in range(3):
+            s = hinv[a, 0] * pdat[i, 0] + hinv[a, 1] * pdat[i, 1] + hinv[a, 2] * pdat[i, 2]
+            b = int(s * nb[a])
+            if b < 0:
+                b = 0
+            elif b >= nb[a]:
+                b = nb[a] - 1
+            bx[i, a] = b
+        bi = (bx[i, 0] * nb[1] + bx[i, 1]) * nb[2] + bx[i, 2]
+        bin_of[i] = bi
+        cnt[bi + 1] += 1
+    for b in range(nbins):
+        cnt[b + 1] += cnt[b]
+    fill = cnt[:-1].copy()
+    members = np.empty(n, np.int64)
+    for i in range(n):
+        members[fill[bin_of[i]]] = i
+        fill[bin_of[i]] += 1
+    zr = 1 if dim == 3 else 0
+    for i in range(n):
+        new_off[i] = count
+        xi0 = pdat[i, 0]
+        xi1 = pdat[i, 1]
+        xi2 = pdat[i, 2]
+        ri = pdat[i, PR] + skin
+        for dx in range(-1, 2):
+            cx = bx[i, 0] + dx
+            kx = 0
+            if cx < 0:
+                cx += nb[0]
+                kx = -1
+            elif cx >= nb[0]:
+                cx -= nb[0]
+                kx = 1
+            for dy in range(-1, 2):
+                cy = bx[i, 1] + dy
+                ky = 0
+                if cy < 0:
+                    cy += nb[1]
+                    ky = -1
+                elif cy >= nb[1]:
+                    cy -= nb[1]
+                    ky = 1
+                for dz in range(-zr, zr + 1):
+                    cz = bx[i, 2] + dz
+                    kz = 0
+                    if cz < 0:
+                        cz += nb[2]
+                        kz = -1
+                    elif cz >= nb[2]:
+                        cz -= nb[2]
+                        kz = 1
+                    sx = h[0, 0] * kx + h[0, 1] * ky + h[0, 2] * kz
+                    sy = h[1, 0] * kx + h[1, 1] * ky + h[1, 2] * kz
+                    sz = h[2, 0] * kx + h[2, 1] * ky + h[2, 2] * kz
+                    b = (cx * nb[1] + cy) * nb[2] + cz
+                    for m in range(cnt[b], cnt[b + 1]):
+                        j = members[m]
+                        if j <= i:
+                            continue
+                        lx = pdat[j, 0] + sx - xi0
+                        ly = pdat[j, 1] + sy - xi1
+                        lz = pdat[j, 2] + sz - xi2
+                        rc = ri + pdat[j, PR]
+                        if lx * lx + ly * ly + lz * lz < rc * rc:
+                            count = _add_pair(i, j, image_index(kx, ky, kz), new_ij, new_hist,
+                                              count, old_ij, old_hist, old_off)
+    new_off[n] = count
+    return count
+
+
+@njit(cache=True)
+def build_adjacency(pair_ij, npairs, n, adj_off, adj):
+    """CSR list of the pairs each particle belongs to: entry = 2*pair + (1 if it is j)."""
+    for i in range(n + 1):
+        adj_off[i] = 0
+    for p in range(npairs):
+        adj_off[pair_ij[p, 0] + 1] += 1
+        adj_off[pair_ij[p, 1] + 1] += 1
+    for i in range(n):
+        adj_off[i + 1] += adj_off[i]
+    fill = adj_off[:-1].copy()
+    for p in range(npairs):
+        i = pair_ij[p, 0]
+        j = pair_ij[p, 1]
+        adj[fill[i]] = 2 * p
+        fill[i] += 1
+        adj[fill[j]] = 2 * p + 1
+        fill[j] += 1
+
+
+def spatial_order(positions: np.ndarray, cell: np.ndarray, nbins: int = 16) -> np.ndarray:
+    """Permutation that sorts particles by cell-list bin (better cache locality)."""
+    s = np.linalg.solve(cell, positions.T).T % 1.0
+    b = np.minimum((s * nbins).astype(np.int64), nbins - 1)
+    key = (b[:, 0] * nbins + b[:, 1]) * nbins + b[:, 2]
+    return np.argsort(key, kind="stable")
