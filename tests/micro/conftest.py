@@ -89,7 +89,7 @@ def delta_method_se(fun, normals):
     phi = dy.mean(axis=0)
     d = phi.shape[0]
     grad = np.zeros((d, d))
-    h = 1e-6
+    h = 1e-7
     for a in range(d):
         for b in range(d):
             e = np.zeros((d, d))
