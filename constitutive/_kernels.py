@@ -1,0 +1,969 @@
+"""Numba kernels: critical-state elastoplasticity, soil sign convention (compression
+positive), Voigt order 11,22,33,12,13,23, engineering shear strains.
+
+Plain functions on arrays; they never raise, they return a status code (see STATUS).
+Layouts of ``props`` and ``statev`` are the P_* and S_* constants below (documented in
+docs/constitutive.md and constitutive.model).
+"""
+import math
+
+import numpy as np
+from numba import njit, prange
+
+# ---------------------------------------------------------------- layouts
+P_MODEL, P_MC, P_ME, P_K, P_N, P_LAM, P_KAP, P_NU, P_EMODE, P_G, P_PMIN, P_FLOW, \
+    P_VMODE, P_TOL, P_MAXIT, P_MAXSUB, P_STOL, P_FTOL, P_MAXSTEPS = range(19)
+NPROPS = 19
+MODEL_OCC, MODEL_MCC, MODEL_S = 0, 1, 2
+FLOW_ASSOC, FLOW_MCC = 0, 1
+
+S_PX, S_E, S_EVP, S_EQP, S_V0, S_NIT, S_PLASTIC = range(7)
+NSTATV = 7
+
+OK = 0
+NO_CONVERGENCE = 1
+BAD_INPUT = 2
+MAX_SUBSTEPS = 3
+OUTSIDE_DOMAIN = 4
+UNBOUNDED_STRAIN = 5
+STATUS = {OK: "ok", NO_CONVERGENCE: "no convergence", BAD_INPUT: "non-finite input",
+          MAX_SUBSTEPS: "too many substeps", OUTSIDE_DOMAIN: "state outside the model domain",
+          UNBOUNDED_STRAIN: "unbounded strain (stress control beyond the limit state)"}
+
+SQ23 = math.sqrt(2.0 / 3.0)
+SQ32 = math.sqrt(1.5)
+SQ6 = math.sqrt(6.0)
+C3 = 1.5 * math.sqrt(3.0)
+
+
+@njit(cache=True)
+def pel(pn, de, a, pmin):
+    """Elastic mean stress after elastic volumetric strain ``de`` from ``pn``:
+    dp = K de with K = a max(p, pmin) (a = v/kappa), integrated exactly.
+    Returns (p, dK/dde = tangent bulk modulus)."""
+    if pn >= pmin:
+        p = pn * math.exp(a * de)
+        if p >= pmin:
+            return p, a * p
+        d1 = math.log(pmin / pn) / a
+        return pmin + a * pmin * (de - d1), a * pmin
+    p = pn + a * pmin * de
+    if p <= pmin:
+        return p, a * pmin
+    d1 = (pmin - pn) / (a * pmin)
+    p = pmin * math.exp(a * (de - d1))
+    return p, a * p
+
+
+@njit(cache=True)
+def lode(x3, alpha):
+    """g(sin3theta) = M(theta)/M_c (Sheng et al. 2000) and dg/dsin3theta."""
+    if alpha == 1.0:
+        return 1.0, 0.0
+    a4 = alpha ** 4
+    den = 1.0 + a4 - (1.0 - a4) * x3
+    g = (2.0 * a4 / den) ** 0.25
+    return g, 0.25 * g * (1.0 - a4) / den
+
+
+@njit(cache=True)
+def sin3theta_and_grad(s0, s1, s2, s3, s4, s5, grad):
+    """sin(3 theta) of a deviator (Voigt) and its gradient w.r.t. stress (tensor
+    components written into ``grad``). Returns sin3theta (clipped to [-1, 1])."""
+    J2 = 0.5 * (s0 * s0 + s1 * s1 + s2 * s2) + s3 * s3 + s4 * s4 + s5 * s5
+    if J2 <= 0.0:
+        for i in range(6):
+            grad[i] = 0.0
+        return 1.0
+    J3 = (s0 * (s1 * s2 - s5 * s5) - s3 * (s3 * s2 - s5 * s4) + s4 * (s3 * s5 - s1 * s4))
+    # (s.s) components
+    t0 = s0 * s0 + s3 * s3 + s4 * s4
+    t1 = s3 * s3 + s1 * s1 + s5 * s5
+    t2 = s4 * s4 + s5 * s5 + s2 * s2
+    t3 = s0 * s3 + s3 * s1 + s4 * s5
+    t4 = s0 * s4 + s3 * s5 + s4 * s2
+    t5 = s3 * s4 + s1 * s5 + s5 * s2
+    J215 = J2 ** 1.5
+    x = C3 * J3 / J215
+    c1 = C3 / J215
+    c2 = 1.5 * x / J2
+    tr = 2.0 / 3.0 * J2
+    grad[0] = c1 * (t0 - tr) - c2 * s0
+    grad[1] = c1 * (t1 - tr) - c2 * s1
+    grad[2] = c1 * (t2 - tr) - c2 * s2
+    grad[3] = c1 * t3 - c2 * s3
+    grad[4] = c1 * t4 - c2 * s4
+    grad[5] = c1 * t5 - c2 * s5
+    if x > 1.0:
+        x = 1.0
+        for i in range(6):
+            grad[i] = 0.0
+    elif x < -1.0:
+        x = -1.0
+        for i in range(6):
+            grad[i] = 0.0
+    return x
+
+
+@njit(cache=True)
+def fnorm(model, p, q, px, g, props):
+    """Normalised yield function (dimensionless, 0 on the surface, < 0 inside):
+    OCC (q + M p ln(p/px))/px, MCC (q^2 + M^2 p (p - px))/px^2,
+    S (p (q/(k p))^(1/n) + p - px)/px. M = M_c g, k = k g."""
+    if model == MODEL_MCC:
+        M = props[P_MC] * g
+        return (q * q + M * M * p * (p - px)) / (px * px)
+    if p <= 0.0:
+        return 1.0
+    if model == MODEL_OCC:
+        M = props[P_MC] * g
+        return (q + M * p * math.log(p / px)) / px
+    r = q / (props[P_K] * g * p)
+    return (p * r ** (1.0 / props[P_N]) + p - px) / px
+
+
+@njit(cache=True)
+def _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props):
+    """Residuals of the reduced return mapping in (x = d eps_v^p, w) and everything the
+    Jacobian and the tangent need. w = q (OCC, MCC) or rho with q = k g p rho^beta (S).
+    Returns a tuple; valid = False when the iterate leaves the domain."""
+    p, Kt = pel(pn, dev - x, a, pmin)
+    px = pxn * math.exp(b * x)
+    Mc = props[P_MC]
+    M = Mc * g
+    valid = p > 0.0 and w >= 0.0
+    if not valid:
+        return (False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                p, 0.0, px, Kt, 0.0, 0.0, 0.0)
+    if model == MODEL_S:
+        k = props[P_K]
+        n = props[P_N]
+        m = 1.0 / n
+        ke = k * g
+        beta = n / (1.0 - n) if n > 0.5 else 1.0
+        r = w ** beta
+        rm = w ** (beta * m)
+        t = w ** (beta * (m - 1.0))
+        q = ke * p * r
+        Qw = ke * p * beta * w ** (beta - 1.0)
+        Qp = ke * r
+        Qg = k * p * r
+        # R1 = F/p
+        R1 = rm + 1.0 - px / p
+        F_p = px / (p * p)
+        F_w = beta * m * w ** (beta * m - 1.0)
+        F_px = -1.0 / p
+        F_g = 0.0
+        if flow == FLOW_ASSOC:
+            Pp = 1.0 - (m - 1.0) * rm
+            Pq = m * t / ke
+            Pp_p = 0.0
+            Pp_w = -(m - 1.0) * F_w
+            Pp_px = 0.0
+            Pp_g = 0.0
+            Pq_p = 0.0
+            Pq_w = m * beta * (m - 1.0) * w ** (beta * (m - 1.0) - 1.0) / ke
+            Pq_px = 0.0
+            Pq_g = -Pq / g
+        else:
+            eta = ke * r
+            de_w = ke * beta * w ** (beta - 1.0)
+            Pp = M * M - eta * eta
+            Pq = 2.0 * eta
+            Pp_p = 0.0
+            Pp_w = -2.0 * eta * de_w
+            Pp_px = 0.0
+            Pp_g = 2.0 * M * Mc - 2.0 * eta * k * r
+            Pq_p = 0.0
+            Pq_w = 2.0 * de_w
+            Pq_px = 0.0
+            Pq_g = 2.0 * k * r
+    else:
+        q = w
+        Qw = 1.0
+        Qp = 0.0
+        Qg = 0.0
+        if model == MODEL_MCC:
+            s2 = pxn * pxn
+            R1 = (q * q + M * M * p * (p - px)) / s2
+            F_p = M * M * (2.0 * p - px) / s2
+            F_w = 2.0 * q / s2
+            F_px = -M * M * p / s2
+            F_g = 2.0 * M * Mc * p * (p - px) / s2
+            if flow == FLOW_ASSOC:
+                Pp = M * M * (2.0 * p - px) / pxn
+                Pq = 2.0 * q / pxn
+                Pp_p = 2.0 * M * M / pxn
+                Pp_w = 0.0
+                Pp_px = -M * M / pxn
+                Pp_g = 2.0 * M * Mc * (2.0 * p - px) / pxn
+                Pq_p = 0.0
+                Pq_w = 2.0 / pxn
+                Pq_px = 0.0
+                Pq_g = 0.0
+        else:  # OCC
+            L = math.log(p / px)
+            R1 = (q + M * p * L) / pxn
+            F_p = M * (L + 1.0) / pxn
+            F_w = 1.0 / pxn
+            F_px = -M * p / px / pxn
+            F_g = Mc * p * L / pxn
+            if flow == FLOW_ASSOC:
+                Pp = M * (L + 1.0)
+                Pq = 1.0
+                Pp_p = M / p
+                Pp_w = 0.0
+                Pp_px = -M / px
+                Pp_g = Mc * (L + 1.0)
+                Pq_p = 0.0
+                Pq_w = 0.0
+                Pq_px = 0.0
+                Pq_g = 0.0
+        if flow == FLOW_MCC:
+            eta = q / p
+            Pp = M * M - eta * eta
+            Pq = 2.0 * eta
+            Pp_p = 2.0 * eta * eta / p
+            Pp_w = -2.0 * eta / p
+            Pp_px = 0.0
+            Pp_g = 2.0 * M * Mc
+            Pq_p = -2.0 * eta / p
+            Pq_w = 2.0 / p
+            Pq_px = 0.0
+            Pq_g = 0.0
+    G3 = 3.0 * G
+    y = (qtr - q) / G3
+    R2 = y * Pp - x * Pq
+    dR2_p = -Qp / G3 * Pp + y * Pp_p - x * Pq_p
+    dR2_w = -Qw / G3 * Pp + y * Pp_w - x * Pq_w
+    dR2_px = y * Pp_px - x * Pq_px
+    dR2_g = -Qg / G3 * Pp + y * Pp_g - x * Pq_g
+    dpx = b * px
+    J11 = -F_p * Kt + F_px * dpx
+    J12 = F_w
+    J21 = -Pq - dR2_p * Kt + dR2_px * dpx
+    J22 = dR2_w
+    # sensitivities: d/d(dev), d/d(qtr), d/dg
+    Se1 = F_p * Kt
+    Se2 = dR2_p * Kt
+    Sq2 = Pp / G3
+    Sg1 = F_g
+    Sg2 = dR2_g
+    return (True, R1, R2, J11, J12, J21, J22, Se1, Se2, Sq2, Sg1, Sg2, y,
+            p, q, px, Kt, Qw, Qp, Qg)
+
+
+@njit(cache=True)
+def _elastic_moduli(pn, v, props):
+    kap = props[P_KAP]
+    a = v / kap
+    K = a * max(pn, props[P_PMIN])
+    if props[P_EMODE] == 1.0:
+        G = props[P_G]
+    else:
+        nu = props[P_NU]
+        G = 1.5 * K * (1.0 - 2.0 * nu) / (1.0 + nu)
+    return a, G
+
+
+@njit(cache=True)
+def _write_dev_tangent(D, G, fac):
+    """D += fac * 2G I_dev (engineering strain -> stress)."""
+    for i in range(3):
+        for j in range(3):
+            D[i, j] += fac * 2.0 * G * ((1.0 if i == j else 0.0) - 1.0 / 3.0)
+    for i in range(3, 6):
+        D[i, i] += fac * G
+
+
+@njit(cache=True)
+def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
+    """One closest-point (backward Euler) return-mapping step. Returns a status code."""
+    model = int(props[P_MODEL])
+    flow = int(props[P_FLOW])
+    pmin = props[P_PMIN]
+    pxn = sv[S_PX]
+    en = sv[S_E]
+    v = 1.0 + en if props[P_VMODE] == 0.0 else sv[S_V0]
+    pn = (sig[0] + sig[1] + sig[2]) / 3.0
+    a, G = _elastic_moduli(pn, v, props)
+    b = v / (props[P_LAM] - props[P_KAP])
+    dev = de[0] + de[1] + de[2]
+    d3 = dev / 3.0
+    # trial deviator (G frozen over the increment)
+    st0 = sig[0] - pn + 2.0 * G * (de[0] - d3)
+    st1 = sig[1] - pn + 2.0 * G * (de[1] - d3)
+    st2 = sig[2] - pn + 2.0 * G * (de[2] - d3)
+    st3 = sig[3] + G * de[3]
+    st4 = sig[4] + G * de[4]
+    st5 = sig[5] + G * de[5]
+    snorm = math.sqrt(st0 * st0 + st1 * st1 + st2 * st2
+                      + 2.0 * (st3 * st3 + st4 * st4 + st5 * st5))
+    qtr = SQ32 * snorm
+    ptr, Ktr = pel(pn, dev, a, pmin)
+    alpha = props[P_ME] / props[P_MC]
+    gx = np.zeros(6)
+    iso = qtr <= 1e-13 * max(abs(ptr), pxn)
+    if alpha != 1.0 and not iso:
+        x3 = sin3theta_and_grad(st0, st1, st2, st3, st4, st5, gx)
+        g, dg = lode(x3, alpha)
+    else:
+        g, dg = 1.0, 0.0
+    ftr = fnorm(model, ptr, qtr, pxn, g, props)
+    e_new = (1.0 + en) * math.exp(-dev) - 1.0
+    for i in range(7):
+        sv_out[i] = sv[i]
+    sv_out[S_E] = e_new
+    if ftr <= 1e-12:
+        # elastic
+        sig_out[0] = ptr + st0
+        sig_out[1] = ptr + st1
+        sig_out[2] = ptr + st2
+        sig_out[3] = st3
+        sig_out[4] = st4
+        sig_out[5] = st5
+        sv_out[S_NIT] = 0.0
+        sv_out[S_PLASTIC] = 0.0
+        if want_tangent:
+            for i in range(6):
+                for j in range(6):
+                    D[i, j] = 0.0
+            for i in range(3):
+                for j in range(3):
+                    D[i, j] = Ktr
+            _write_dev_tangent(D, G, 1.0)
+        return OK
+    # ---------------------------------------------------------------- plastic
+    tol = props[P_TOL]
+    maxit = int(props[P_MAXIT])
+    kS = props[P_K] * g
+    n = props[P_N]
+    beta = n / (1.0 - n) if n > 0.5 else 1.0
+    # OCC associated: vertex return on the isotropic axis
+    vertex = False
+    if model == MODEL_OCC and flow == FLOW_ASSOC:
+        # solve ln(p/px) = 0 for x, q = 0
+        xv = 0.0
+        okv = False
+        for it in range(60):
+            pv, Kv = pel(pn, dev - xv, a, pmin)
+            if pv <= 0.0:
+                xv = 0.5 * (xv + dev) if it < 59 else xv
+                continue
+            rv = math.log(pv / pxn) - b * xv
+            jv = -Kv / pv - b
+            dx = -rv / jv
+            xv += dx
+            if abs(rv) < 1e-15 or abs(dx) < 1e-16:
+                okv = True
+                break
+        if okv and xv > 0.0 and qtr / (3.0 * G) * props[P_MC] * g <= xv:
+            vertex = True
+            pv, Kv = pel(pn, dev - xv, a, pmin)
+            p = pv
+            q = 0.0
+            px = pxn * math.exp(b * xv)
+            x = xv
+            y = qtr / (3.0 * G)
+            nit = 1
+            if want_tangent:
+                # d ln p = (Kv/p)(d dev - dx) = b dx
+                c = Kv / pv
+                Xe = c / (c + b)
+                Pe = Kv * (1.0 - Xe)
+                for i in range(6):
+                    for j in range(6):
+                        D[i, j] = 0.0
+                for i in range(3):
+                    for j in range(3):
+                        D[i, j] = Pe
+    if not vertex:
+        # start: trial state (x = 0); if the trial pressure is not positive, start with
+        # all volumetric strain plastic (p = pn)
+        x = 0.0
+        if ptr <= 0.0:
+            x = dev
+        if model == MODEL_S:
+            p0, _ = pel(pn, dev - x, a, pmin)
+            w = (qtr / (kS * p0)) ** (1.0 / beta)
+        else:
+            w = qtr
+        r = _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props)
+        conv = False
+        nit = 0
+        for it in range(maxit):
+            nit = it + 1
+            R1 = r[1]
+            R2 = r[2]
+            res = max(abs(R1), abs(R2))
+            if res <= tol:
+                conv = True
+                break
+            det = r[3] * r[6] - r[4] * r[5]
+            if det == 0.0 or not math.isfinite(det):
+                break
+            dx = -(r[6] * R1 - r[4] * R2) / det
+            dw = -(-r[5] * R1 + r[3] * R2) / det
+            merit0 = R1 * R1 + R2 * R2
+            step = 1.0
+            accepted = False
+            for ls in range(30):
+                # projected step: q (or rho) stays non-negative
+                wn = max(w + step * dw, 0.0)
+                rn = _eval(model, flow, x + step * dx, wn, dev, qtr, g, pn, pxn, a, b,
+                           pmin, G, props)
+                if rn[0]:
+                    m1 = rn[1] * rn[1] + rn[2] * rn[2]
+                    if m1 <= (1.0 - 1e-4 * step) * merit0 or m1 < 1e-28:
+                        x = x + step * dx
+                        w = wn
+                        r = rn
+                        accepted = True
+                        break
+                step *= 0.5
+            if not accepted:
+                if res < 1e3 * tol:  # round-off floor
+                    conv = True
+                break
+        if not conv:
+            return NO_CONVERGENCE
+        p = r[13]
+        q = r[14]
+        px = r[15]
+        y = r[12]
+        if want_tangent:
+            J11 = r[3]
+            J12 = r[4]
+            J21 = r[5]
+            J22 = r[6]
+            det = J11 * J22 - J12 * J21
+            i11 = J22 / det
+            i12 = -J12 / det
+            i21 = -J21 / det
+            i22 = J11 / det
+            Se1, Se2, Sq2, Sg1, Sg2 = r[7], r[8], r[9], r[10], r[11]
+            Kt = r[16]
+            Qw, Qp, Qg = r[17], r[18], r[19]
+            Xe = -(i11 * Se1 + i12 * Se2)
+            We = -(i21 * Se1 + i22 * Se2)
+            Xq = -(i12 * Sq2)
+            Wq = -(i22 * Sq2)
+            Xg = -(i11 * Sg1 + i12 * Sg2)
+            Wg = -(i21 * Sg1 + i22 * Sg2)
+            Pe = Kt * (1.0 - Xe)
+            Pq = -Kt * Xq
+            Pg = -Kt * Xg
+            Qe = Qw * We + Qp * Pe
+            Qq = Qw * Wq + Qp * Pq
+            Qgt = Qw * Wg + Qp * Pg + Qg
+            for i in range(6):
+                for j in range(6):
+                    D[i, j] = 0.0
+            if iso:
+                for i in range(3):
+                    for j in range(3):
+                        D[i, j] = Pe
+                _write_dev_tangent(D, G, Qq)
+            else:
+                nh0 = st0 / snorm
+                nh1 = st1 / snorm
+                nh2 = st2 / snorm
+                nh3 = st3 / snorm
+                nh4 = st4 / snorm
+                nh5 = st5 / snorm
+                nh = (nh0, nh1, nh2, nh3, nh4, nh5)
+                ratio = q / qtr
+                cg = 2.0 * G * dg
+                for j in range(6):
+                    mj = 1.0 if j < 3 else 0.0
+                    aj = Pe * mj + Pq * SQ6 * G * nh[j] + Pg * cg * gx[j]
+                    bj = Qe * mj + Qq * SQ6 * G * nh[j] + Qgt * cg * gx[j]
+                    for i in range(6):
+                        mi = 1.0 if i < 3 else 0.0
+                        D[i, j] = mi * aj + SQ23 * nh[i] * bj - ratio * 2.0 * G * nh[i] * nh[j]
+                _write_dev_tangent(D, G, ratio)
+    if vertex:
+        ratio = 0.0
+    else:
+        ratio = q / qtr if qtr > 0.0 else 0.0
+    sig_out[0] = p + ratio * st0
+    sig_out[1] = p + ratio * st1
+    sig_out[2] = p + ratio * st2
+    sig_out[3] = ratio * st3
+    sig_out[4] = ratio * st4
+    sig_out[5] = ratio * st5
+    sv_out[S_PX] = px
+    sv_out[S_EVP] = sv[S_EVP] + x
+    sv_out[S_EQP] = sv[S_EQP] + abs(y)
+    sv_out[S_NIT] = nit
+    sv_out[S_PLASTIC] = 1.0
+    return OK
+
+
+@njit(cache=True)
+def _finite(x):
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
+    """Implicit update with automatic subdivision of the increment (2, 4, ... 2^MAXSUB
+    equal parts) when Newton fails. The tangent of a subdivided increment is the
+    consistent tangent of its last part (documented)."""
+    if not (_finite(sig) and _finite(sv) and _finite(de)):
+        for i in range(6):
+            sig_out[i] = sig[i]
+        for i in range(sv.shape[0]):
+            sv_out[i] = sv[i]
+        return BAD_INPUT
+    st = implicit_step(sig, sv, de, props, sig_out, sv_out, D, True)
+    if st == OK:
+        return OK
+    maxsub = int(props[P_MAXSUB])
+    s_a = np.empty(6)
+    v_a = np.empty(sv.shape[0])
+    s_b = np.empty(6)
+    v_b = np.empty(sv.shape[0])
+    dd = np.empty(6)
+    nsub = 1
+    for level in range(1, maxsub + 1):
+        nsub = 2 ** level
+        for i in range(6):
+            s_a[i] = sig[i]
+            dd[i] = de[i] / nsub
+        for i in range(sv.shape[0]):
+            v_a[i] = sv[i]
+        ok = True
+        tot = 0.0
+        for k in range(nsub):
+            st = implicit_step(s_a, v_a, dd, props, s_b, v_b, D, k == nsub - 1)
+            if st != OK:
+                ok = False
+                break
+            tot += v_b[S_NIT]
+            s_a[:] = s_b
+            v_a[:] = v_b
+        if ok:
+            sig_out[:] = s_a
+            sv_out[:] = v_a
+            sv_out[S_NIT] = tot
+            return OK
+    sig_out[:] = sig
+    sv_out[:] = sv
+    return st
+
+
+# ====================================================================== explicit
+@njit(cache=True)
+def _grads(model, flow, sig, px, props, fa, ga, gx):
+    """Gradient of the raw yield function (tensor components) into ``fa``, flow direction
+    into ``ga``; returns (F_norm, F_px, tr(g) = g_p, g_q)."""
+    p = (sig[0] + sig[1] + sig[2]) / 3.0
+    s0 = sig[0] - p
+    s1 = sig[1] - p
+    s2 = sig[2] - p
+    s3 = sig[3]
+    s4 = sig[4]
+    s5 = sig[5]
+    q = SQ32 * math.sqrt(s0 * s0 + s1 * s1 + s2 * s2 + 2.0 * (s3 * s3 + s4 * s4 + s5 * s5))
+    alpha = props[P_ME] / props[P_MC]
+    g = 1.0
+    dg = 0.0
+    if alpha != 1.0 and q > 1e-13 * px:
+        x3 = sin3theta_and_grad(s0, s1, s2, s3, s4, s5, gx)
+        g, dg = lode(x3, alpha)
+    else:
+        for i in range(6):
+            gx[i] = 0.0
+    Mc = props[P_MC]
+    M = Mc * g
+    pp = max(p, 1e-300)
+    if model == MODEL_MCC:
+        F = q * q + M * M * p * (p - px)
+        Fp = M * M * (2.0 * p - px)
+        Fq = 2.0 * q
+        Fpx = -M * M * p
+        Fg = 2.0 * M * Mc * p * (p - px)
+        Fn = F / (px * px)
+    elif model == MODEL_OCC:
+        L = math.log(pp / px)
+        F = q + M * p * L
+        Fp = M * (L + 1.0)
+        Fq = 1.0
+        Fpx = -M * p / px
+        Fg = Mc * p * L
+        Fn = F / px
+    else:
+        k = props[P_K]
+        n = props[P_N]
+        m = 1.0 / n
+        ke = k * g
+        r = q / (ke * pp)
+        rm = r ** m
+        F = p * rm + p - px
+        Fp = 1.0 - (m - 1.0) * rm
+        Fq = m * r ** (m - 1.0) / ke
+        Fpx = -1.0
+        Fg = -m * p * rm / g
+        Fn = F / px
+    if flow == FLOW_ASSOC:
+        Gp = Fp
+        Gq = Fq
+    else:
+        eta = q / pp
+        Gp = M * M - eta * eta
+        Gq = 2.0 * eta
+    if q > 1e-13 * px:
+        cf = 1.5 * Fq / q
+        cg = 1.5 * Gq / q
+    else:
+        cf = 0.0
+        cg = 0.0
+    sv_ = (s0, s1, s2, s3, s4, s5)
+    for i in range(6):
+        mi = 1.0 / 3.0 if i < 3 else 0.0
+        fa[i] = Fp * mi + cf * sv_[i] + Fg * dg * gx[i]
+        ga[i] = Gp * mi + cg * sv_[i]
+    return Fn, Fpx, Gp, Gq
+
+
+@njit(cache=True)
+def _elastic_D(p, a, G, pmin, De):
+    K = a * max(p, pmin)
+    for i in range(6):
+        for j in range(6):
+            De[i, j] = 0.0
+    for i in range(3):
+        for j in range(3):
+            De[i, j] = K
+    _write_dev_tangent(De, G, 1.0)
+
+
+@njit(cache=True)
+def _elastic_trial(sig, de, alpha_, a, G, pmin, out):
+    pn = (sig[0] + sig[1] + sig[2]) / 3.0
+    dev = alpha_ * (de[0] + de[1] + de[2])
+    p, _ = pel(pn, dev, a, pmin)
+    d3 = dev / 3.0
+    for i in range(3):
+        out[i] = p + sig[i] - pn + 2.0 * G * (alpha_ * de[i] - d3)
+    for i in range(3, 6):
+        out[i] = sig[i] + G * alpha_ * de[i]
+
+
+@njit(cache=True)
+def _fval(model, sig, px, props):
+    p = (sig[0] + sig[1] + sig[2]) / 3.0
+    s0 = sig[0] - p
+    s1 = sig[1] - p
+    s2 = sig[2] - p
+    ss = s0 * s0 + s1 * s1 + s2 * s2 + 2.0 * (sig[3] ** 2 + sig[4] ** 2 + sig[5] ** 2)
+    q = SQ32 * math.sqrt(ss)
+    alpha = props[P_ME] / props[P_MC]
+    g = 1.0
+    if alpha != 1.0 and q > 1e-13 * px:
+        gx = np.empty(6)
+        x3 = sin3theta_and_grad(s0, s1, s2, sig[3], sig[4], sig[5], gx)
+        g, _ = lode(x3, alpha)
+    return fnorm(model, p, q, px, g, props)
+
+
+@njit(cache=True)
+def _plastic_rate(model, flow, sig, px, de, a, b, G, props, dsig, fa, ga, gx, De, Dg):
+    """Forward-Euler elastoplastic increment for strain ``de``: writes dsig; returns
+    (dpx, dlam * g_p, dlam * g_q)."""
+    p = (sig[0] + sig[1] + sig[2]) / 3.0
+    _elastic_D(p, a, G, props[P_PMIN], De)
+    Fn, Fpx, Gp, Gq = _grads(model, flow, sig, px, props, fa, ga, gx)
+    num = 0.0
+    den = 0.0
+    for i in range(6):
+        wi = 1.0 if i < 3 else 2.0
+        s = 0.0
+        t = 0.0
+        for j in range(6):
+            wj = 1.0 if j < 3 else 2.0
+            s += De[i, j] * de[j]
+            t += De[i, j] * wj * ga[j]
+        dsig[i] = s
+        Dg[i] = t
+        num += wi * fa[i] * s
+        den += wi * fa[i] * t
+    A = -Fpx * b * px * Gp
+    den += A
+    if num <= 0.0 or den <= 0.0:
+        return 0.0, 0.0, 0.0
+    dl = num / den
+    for i in range(6):
+        dsig[i] -= dl * Dg[i]
+    return dl * b * px * Gp, dl * Gp, dl * Gq
+
+
+@njit(cache=True)
+def explicit_update(sig, sv, de, props, sig_out, sv_out, D):
+    """Explicit modified-Euler substepping with error control and consistent drift
+    correction (Sloan, Abbo & Sheng 2001). Returns a status code; D = continuum
+    elastoplastic tangent at the final state."""
+    for i in range(6):
+        sig_out[i] = sig[i]
+    for i in range(sv.shape[0]):
+        sv_out[i] = sv[i]
+    if not (_finite(sig) and _finite(sv) and _finite(de)):
+        return BAD_INPUT
+    model = int(props[P_MODEL])
+    flow = int(props[P_FLOW])
+    pmin = props[P_PMIN]
+    STOL = props[P_STOL]
+    FTOL = props[P_FTOL]
+    maxsteps = int(props[P_MAXSTEPS])
+    px = sv[S_PX]
+    en = sv[S_E]
+    v = 1.0 + en if props[P_VMODE] == 0.0 else sv[S_V0]
+    pn = (sig[0] + sig[1] + sig[2]) / 3.0
+    a, G = _elastic_moduli(pn, v, props)
+    b = v / (props[P_LAM] - props[P_KAP])
+    dev = de[0] + de[1] + de[2]
+    sv_out[S_E] = (1.0 + en) * math.exp(-dev) - 1.0
+    fa = np.empty(6)
+    ga = np.empty(6)
+    gx = np.empty(6)
+    De = np.empty((6, 6))
+    Dg = np.empty(6)
+    tmp = np.empty(6)
+    se = np.empty(6)
+    _elastic_trial(sig, de, 1.0, a, G, pmin, se)
+    fe = _fval(model, se, px, props)
+    if fe <= FTOL:
+        sig_out[:] = se
+        pe = (se[0] + se[1] + se[2]) / 3.0
+        # secant-consistent elastic tangent: K at the end pressure (exact for the
+        # exponential law), G frozen
+        _, Kt = pel(pn, dev, a, pmin)
+        for i in range(6):
+            for j in range(6):
+                D[i, j] = 0.0
+        for i in range(3):
+            for j in range(3):
+                D[i, j] = Kt
+        _write_dev_tangent(D, G, 1.0)
+        sv_out[S_NIT] = 0.0
+        sv_out[S_PLASTIC] = 0.0
+        return OK
+    f0 = _fval(model, sig, px, props)
+    # --- elastic fraction alpha (Pegasus on f(sigma_e(alpha)) = 0)
+    a0 = 0.0
+    a1 = 1.0
+    F0 = f0
+    F1 = fe
+    if abs(f0) <= FTOL or f0 > 0.0:
+        # on the surface: loading or unloading-reloading?
+        p0 = pn
+        _elastic_D(p0, a, G, pmin, De)
+        _grads(model, flow, sig, px, props, fa, ga, gx)
+        dot = 0.0
+        nf = 0.0
+        nd = 0.0
+        for i in range(6):
+            wi = 1.0 if i < 3 else 2.0
+            s = 0.0
+            for j in range(6):
+                s += De[i, j] * de[j]
+            dot += wi * fa[i] * s
+            nf += wi * fa[i] * fa[i]
+            nd += wi * s * s
+        if dot >= -1e-6 * math.sqrt(nf * nd):
+            a1 = 0.0
+            F0 = F1 = 0.0
+        else:
+            found = False
+            for kk in range(1, 21):
+                al = kk / 20.0
+                _elastic_trial(sig, de, al, a, G, pmin, tmp)
+                fv = _fval(model, tmp, px, props)
+                if fv < -FTOL:
+                    a0 = al
+                    F0 = fv
+                    found = True
+                    break
+            if not found:
+                a1 = 0.0
+                F0 = F1 = 0.0
+    if a1 > 0.0:
+        for it in range(60):
+            al = a1 - F1 * (a1 - a0) / (F1 - F0)
+            _elastic_trial(sig, de, al, a, G, pmin, tmp)
+            Fn = _fval(model, tmp, px, props)
+            if abs(Fn) <= FTOL:
+                break
+            if Fn * F0 < 0.0:
+                a1 = a0
+                F1 = F0
+            else:
+                F1 = F1 * F0 / (F0 + Fn)
+            a0 = al
+            F0 = Fn
+        alpha_el = al
+    else:
+        alpha_el = 0.0
+    _elastic_trial(sig, de, alpha_el, a, G, pmin, se)
+    # --- plastic substepping over (1 - alpha_el) de
+    s = se.copy()
+    dr = np.empty(6)
+    for i in range(6):
+        dr[i] = (1.0 - alpha_el) * de[i]
+    ds1 = np.empty(6)
+    ds2 = np.empty(6)
+    s2 = np.empty(6)
+    dsub = np.empty(6)
+    T = 0.0
+    dT = 1.0
+    evp = 0.0
+    eqp = 0.0
+    nsteps = 0
+    failed_prev = False
+    while T < 1.0:
+        nsteps += 1
+        if nsteps > maxsteps:
+            return MAX_SUBSTEPS
+        for i in range(6):
+            dsub[i] = dT * dr[i]
+        dpx1, dv1, dq1 = _plastic_rate(model, flow, s, px, dsub, a, b, G, props, ds1,
+                                       fa, ga, gx, De, Dg)
+        for i in range(6):
+            s2[i] = s[i] + ds1[i]
+        px2 = px + dpx1
+        if px2 <= 0.0 or (s2[0] + s2[1] + s2[2]) <= 0.0:
+            dT *= 0.25
+            failed_prev = True
+            if dT < 1e-12:
+                return NO_CONVERGENCE
+            continue
+        dpx2, dv2, dq2 = _plastic_rate(model, flow, s2, px2, dsub, a, b, G, props, ds2,
+                                       fa, ga, gx, De, Dg)
+        err = 0.0
+        nrm = 0.0
+        for i in range(6):
+            wi = 1.0 if i < 3 else 2.0
+            tmp[i] = s[i] + 0.5 * (ds1[i] + ds2[i])
+            err += wi * (ds2[i] - ds1[i]) ** 2
+            nrm += wi * tmp[i] ** 2
+        pxn = px + 0.5 * (dpx1 + dpx2)
+        R = max(0.5 * math.sqrt(err / max(nrm, 1e-300)), 0.5 * abs(dpx2 - dpx1) / pxn, 1e-16)
+        if not math.isfinite(R) or pxn <= 0.0:
+            dT *= 0.25
+            failed_prev = True
+            if dT < 1e-12:
+                return NO_CONVERGENCE
+            continue
+        if R > STOL:
+            dT *= max(0.9 * math.sqrt(STOL / R), 0.1)
+            failed_prev = True
+            if dT < 1e-12:
+                return NO_CONVERGENCE
+            continue
+        # accept
+        s[:] = tmp
+        px = pxn
+        evp += 0.5 * (dv1 + dv2)
+        eqp += 0.5 * (dq1 + dq2)
+        # drift correction (consistent, then normal if needed)
+        for it in range(20):
+            Fn = _fval(model, s, px, props)
+            if abs(Fn) <= FTOL:
+                break
+            p = (s[0] + s[1] + s[2]) / 3.0
+            _elastic_D(p, a, G, pmin, De)
+            _, Fpx, Gp, Gq = _grads(model, flow, s, px, props, fa, ga, gx)
+            # raw F = Fn * scale
+            scale = px * px if model == MODEL_MCC else px
+            Fraw = Fn * scale
+            den = 0.0
+            for i in range(6):
+                wi = 1.0 if i < 3 else 2.0
+                t = 0.0
+                for j in range(6):
+                    wj = 1.0 if j < 3 else 2.0
+                    t += De[i, j] * wj * ga[j]
+                Dg[i] = t
+                den += wi * fa[i] * t
+            A = -Fpx * b * px * Gp
+            dl = Fraw / (den + A)
+            for i in range(6):
+                tmp[i] = s[i] - dl * Dg[i]
+            pxt = px * math.exp(b * dl * Gp)
+            if abs(_fval(model, tmp, pxt, props)) < abs(Fn):
+                s[:] = tmp
+                px = pxt
+                evp += dl * Gp
+                eqp += dl * Gq
+            else:
+                nf = 0.0
+                for i in range(6):
+                    wi = 1.0 if i < 3 else 2.0
+                    nf += wi * fa[i] * fa[i]
+                dl = Fraw / nf
+                for i in range(6):
+                    s[i] -= dl * fa[i]
+        T += dT
+        fac = min(0.9 * math.sqrt(STOL / R), 1.1)
+        if failed_prev:
+            fac = min(fac, 1.0)
+            failed_prev = False
+        dT = min(dT * max(fac, 0.1), 1.0 - T)
+        if dT <= 0.0:
+            break
+    sig_out[:] = s
+    sv_out[S_PX] = px
+    sv_out[S_EVP] = sv[S_EVP] + evp
+    sv_out[S_EQP] = sv[S_EQP] + abs(eqp)
+    sv_out[S_NIT] = nsteps
+    sv_out[S_PLASTIC] = 1.0
+    # continuum elastoplastic tangent at the final state
+    p = (s[0] + s[1] + s[2]) / 3.0
+    _elastic_D(p, a, G, pmin, De)
+    _, Fpx, Gp, Gq = _grads(model, flow, s, px, props, fa, ga, gx)
+    den = -Fpx * b * px * Gp
+    fD = np.zeros(6)
+    for i in range(6):
+        wi = 1.0 if i < 3 else 2.0
+        t = 0.0
+        for j in range(6):
+            wj = 1.0 if j < 3 else 2.0
+            t += De[i, j] * wj * ga[j]
+        Dg[i] = t
+    for j in range(6):
+        t = 0.0
+        for i in range(6):
+            wi = 1.0 if i < 3 else 2.0
+            t += wi * fa[i] * De[i, j]
+        fD[j] = t
+    for i in range(6):
+        wi = 1.0 if i < 3 else 2.0
+        den += wi * fa[i] * Dg[i]
+    for i in range(6):
+        for j in range(6):
+            D[i, j] = De[i, j] - (Dg[i] * fD[j] / den if den > 0.0 else 0.0)
+    return OK
+
+
+# ====================================================================== batches
+@njit(cache=True, parallel=True)
+def implicit_batch(sig, sv, de, props, sig_out, sv_out, D, status):
+    for i in prange(sig.shape[0]):
+        status[i] = implicit_update(sig[i], sv[i], de[i], props, sig_out[i], sv_out[i], D[i])
+
+
+@njit(cache=True, parallel=True)
+def explicit_batch(sig, sv, de, props, sig_out, sv_out, D, status):
+    for i in prange(sig.shape[0]):
+        status[i] = explicit_update(sig[i], sv[i], de[i], props, sig_out[i], sv_out[i], D[i])
+
+
+@njit(cache=True)
+def yield_batch(sig, sv, props, out):
+    model = int(props[P_MODEL])
+    for i in range(sig.shape[0]):
+        out[i] = _fval(model, sig[i], sv[i, S_PX], props)

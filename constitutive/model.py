@@ -1,0 +1,379 @@
+"""Critical-state elastoplastic model assembled from parts, and the FE interface.
+
+Parts (frozen dataclasses, validated on construction; bad values raise ValueError naming the
+parameter and its allowed range):
+
+* :class:`HypoElastic` -- K = v p / kappa (v = 1 + e), constant Poisson ratio ``nu`` or
+  constant shear modulus ``G``; ``p_min`` (Pa) floors the pressure used for K.
+* yield surfaces :class:`OCC`, :class:`MCC`, :class:`SSurface` (seed 000,
+  f = q/p - k (p_x/p - 1)^n evaluated as F = p (q/(k p))^(1/n) + p - p_x), all with the
+  Lode dependence M(theta) = M_c g(theta) of Sheng et al. (2000) from ``M_c``/``M_e``;
+* :class:`Hardening` -- dp_x/p_x = v/(lambda - kappa) d eps_v^p;
+* ``flow`` -- ``"associated"`` or ``"camclay"`` (modified Cam-clay potential with the same
+  critical-state M(theta)).
+
+:class:`CriticalStateModel` packs them into the ``props`` array of the kernels.
+
+statev layout (``NSTATV`` = 7 floats per point)
+----------------------------------------------
+0 ``p_x`` preconsolidation pressure (Pa) -- the yield-surface size on the p axis
+1 ``e`` void ratio (updated from the total volumetric strain, e+1 = (e_n+1) exp(-d eps_v))
+2 ``eps_v^p`` accumulated plastic volumetric strain (compression positive)
+3 ``eps_q^p`` accumulated plastic deviatoric strain (sum of |d eps_q^p|)
+4 ``v0`` specific volume at initialisation (used when ``v_update=False``)
+5 Newton iterations (implicit) or substeps (explicit) of the last increment
+6 1.0 when the last increment was plastic, else 0.0
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional, Union
+
+import numpy as np
+
+from . import _kernels as K
+from .conventions import fe_to_soil, soil_to_fe
+
+NSTATV = K.NSTATV
+STATUS = K.STATUS
+STATEV_NAMES = ("p_x", "e", "eps_v_p", "eps_q_p", "v0", "iterations", "plastic")
+
+
+def _num(name, v, lo=None, hi=None, lo_open=True, hi_open=True, allow_none=False):
+    if v is None and allow_none:
+        return None
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {v!r}") from None
+    rng = (("(" if lo_open else "[") + (f"{lo:g}" if lo is not None else "-inf") + ", "
+           + (f"{hi:g}" if hi is not None else "inf") + (")" if hi_open else "]"))
+    bad = not math.isfinite(v)
+    if lo is not None and (v <= lo if lo_open else v < lo):
+        bad = True
+    if hi is not None and (v >= hi if hi_open else v > hi):
+        bad = True
+    if bad:
+        raise ValueError(f"{name} = {v!r} is outside its allowed range {rng}")
+    return v
+
+
+@dataclass(frozen=True)
+class HypoElastic:
+    """Pressure-dependent hypoelasticity: K = v max(p, p_min)/kappa, and either
+    G = 3 K (1 - 2 nu) / (2 (1 + nu)) (constant ``nu``, the default) or constant ``G`` (Pa).
+
+    Hypoelastic, hence not derivable from an energy: closed stress cycles can create or
+    dissipate energy (Zytynski et al. 1978); with constant G the law is conservative in
+    shear only. Within an increment G is frozen at its start value (documented choice).
+    """
+    kappa: float
+    nu: Optional[float] = 0.3
+    G: Optional[float] = None
+    p_min: float = 1.0e3
+
+    def __post_init__(self):
+        _num("kappa", self.kappa, 0.0, None)
+        if self.G is not None:
+            _num("G", self.G, 0.0, None)
+        else:
+            _num("nu", self.nu, -1.0, 0.5)
+        _num("p_min", self.p_min, 0.0, None)
+
+
+@dataclass(frozen=True)
+class _Surface:
+    M_c: float
+    M_e: Optional[float] = None
+
+    def _check_M(self):
+        _num("M_c", self.M_c, 0.0, None)
+        me = self.M_c if self.M_e is None else self.M_e
+        _num("M_e", me, 0.0, None)
+        _num("M_e/M_c", me / self.M_c, 0.6, 1.0, lo_open=False, hi_open=False)
+
+    @property
+    def alpha(self):
+        return 1.0 if self.M_e is None else self.M_e / self.M_c
+
+
+@dataclass(frozen=True)
+class OCC(_Surface):
+    """Original Cam-clay: f = q + M p ln(p/p_x). M = M_c at theta = +30 deg (compression)."""
+    def __post_init__(self):
+        self._check_M()
+
+
+@dataclass(frozen=True)
+class MCC(_Surface):
+    """Modified Cam-clay: f = q^2 + M^2 p (p - p_x)."""
+    def __post_init__(self):
+        self._check_M()
+
+
+@dataclass(frozen=True)
+class SSurface(_Surface):
+    """Seed-000 surface f = q/p - k (p_x/p - 1)^n, 0 < n < 1, k > 0, evaluated as
+    F = p (q/(k p))^(1/n) + p - p_x (finite on the isotropic axis and as p -> 0).
+    k(theta) = k g(theta) with the same Lode factor as M. ``M_c`` is the critical-state
+    ratio used by the Cam-clay potential (non-associated flow); if None it defaults to
+    the associated critical state eta_cs = k (n/(1-n))^n.
+
+    With associated flow the critical state (dF/dp = 0) is at p_x/p = 1/(1-n),
+    eta = k (n/(1-n))^n.
+    """
+    k: float = 1.0
+    n: float = 0.5
+    M_c: Optional[float] = None
+
+    def __post_init__(self):
+        _num("k", self.k, 0.0, None)
+        _num("n", self.n, 0.0, 1.0)
+        if self.M_c is None:
+            object.__setattr__(self, "M_c", self.eta_cs)
+        self._check_M()
+
+    @property
+    def eta_cs(self) -> float:
+        """Critical stress ratio of the associated S-model (compression)."""
+        return self.k * (self.n / (1.0 - self.n)) ** self.n
+
+
+@dataclass(frozen=True)
+class Hardening:
+    """Volumetric hardening dp_x/p_x = v/(lambda - kappa) d eps_v^p (``lam`` = lambda)."""
+    lam: float
+
+
+@dataclass(frozen=True)
+class CriticalStateModel:
+    """A critical-state model assembled from parts.
+
+    ``v_update``: True uses the current v = 1 + e in K and in the hardening (the usual
+    Cam-clay choice); False freezes v at its initial value v0 (kappa/v0 and lambda/v0
+    constant, the form of the closed-form solutions of Borja & Lee 1990, Peric 2006).
+    Numerical controls: ``tol`` Newton tolerance on the normalised residuals, ``maxit``,
+    ``max_subdivisions`` (implicit retries with 2^k equal parts), ``stol`` and ``ftol``
+    (explicit relative error and yield tolerance), ``max_substeps``.
+    """
+    elasticity: HypoElastic
+    surface: Union[OCC, MCC, SSurface]
+    hardening: Hardening
+    flow: str = "associated"
+    v_update: bool = True
+    tol: float = 1e-12
+    maxit: int = 40
+    max_subdivisions: int = 8
+    stol: float = 1e-6
+    ftol: float = 1e-11
+    max_substeps: int = 100000
+
+    def __post_init__(self):
+        if not isinstance(self.elasticity, HypoElastic):
+            raise ValueError("elasticity must be a HypoElastic")
+        if not isinstance(self.surface, (OCC, MCC, SSurface)):
+            raise ValueError("surface must be OCC, MCC or SSurface")
+        _num("lambda", self.hardening.lam, 0.0, None)
+        if not self.hardening.lam > self.elasticity.kappa:
+            raise ValueError(f"lambda = {self.hardening.lam!r} must be > kappa = "
+                             f"{self.elasticity.kappa!r} (allowed range: lambda in (kappa, inf))")
+        if self.flow not in ("associated", "camclay"):
+            raise ValueError(f"flow must be 'associated' or 'camclay', got {self.flow!r}")
+        _num("tol", self.tol, 0.0, 1e-3)
+        _num("stol", self.stol, 0.0, 1e-1)
+        _num("ftol", self.ftol, 0.0, 1e-3)
+
+    @property
+    def props(self) -> np.ndarray:
+        """The float64 ``props`` array of the kernels (layout ``_kernels.P_*``)."""
+        p = np.zeros(K.NPROPS)
+        s = self.surface
+        p[K.P_MODEL] = {OCC: K.MODEL_OCC, MCC: K.MODEL_MCC, SSurface: K.MODEL_S}[type(s)]
+        p[K.P_MC] = s.M_c
+        p[K.P_ME] = s.M_c * s.alpha
+        if isinstance(s, SSurface):
+            p[K.P_K] = s.k
+            p[K.P_N] = s.n
+        else:
+            p[K.P_K] = s.M_c
+            p[K.P_N] = 0.5
+        el = self.elasticity
+        p[K.P_LAM] = self.hardening.lam
+        p[K.P_KAP] = el.kappa
+        p[K.P_NU] = 0.0 if el.nu is None else el.nu
+        p[K.P_EMODE] = 1.0 if el.G is not None else 0.0
+        p[K.P_G] = 0.0 if el.G is None else el.G
+        p[K.P_PMIN] = el.p_min
+        p[K.P_FLOW] = K.FLOW_ASSOC if self.flow == "associated" else K.FLOW_MCC
+        p[K.P_VMODE] = 0.0 if self.v_update else 1.0
+        p[K.P_TOL] = self.tol
+        p[K.P_MAXIT] = self.maxit
+        p[K.P_MAXSUB] = self.max_subdivisions
+        p[K.P_STOL] = self.stol
+        p[K.P_FTOL] = self.ftol
+        p[K.P_MAXSTEPS] = self.max_substeps
+        return p
+
+    # ------------------------------------------------------------ states
+    def px_on_surface(self, p: float, q: float, lode_factor: float = 1.0) -> float:
+        """p_x of the yield surface through (p, q) (Pa), compression-side theta."""
+        s = self.surface
+        g = lode_factor
+        if isinstance(s, MCC):
+            return p + q * q / ((s.M_c * g) ** 2 * p)
+        if isinstance(s, OCC):
+            return p * math.exp(q / (s.M_c * g * p))
+        return p * (1.0 + (q / (s.k * g * p)) ** (1.0 / s.n))
+
+    def initial_state(self, p0: float, e0: float, OCR: float = 1.0, q0: float = 0.0,
+                      stress=None):
+        """(stress, statev) for a point at mean stress ``p0`` (Pa) and deviator ``q0``
+        (axial, triaxial compression, axis 3), void ratio ``e0`` and isotropic
+        overconsolidation ratio ``OCR`` = p_x / p_x(surface through the state) >= 1.
+        A full Voigt ``stress`` (soil convention) may be given instead of p0/q0.
+        Returns soil-convention stress (6,) and statev (NSTATV,)."""
+        _num("e0", e0, 0.0, None)
+        _num("OCR", OCR, 1.0, None, lo_open=False)
+        if stress is None:
+            _num("p0", p0, 0.0, None)
+            _num("q0", q0, None, None)
+            sig = np.array([p0 - q0 / 3, p0 - q0 / 3, p0 + 2 * q0 / 3, 0, 0, 0], float)
+        else:
+            sig = np.asarray(stress, float).reshape(6).copy()
+        p = sig[:3].mean()
+        _num("p0 (mean stress)", p, 0.0, None)
+        props = self.props
+        px = OCR * self.px_on_surface(p, 0.0)
+        # find px making the state lie on the surface (bisection on the kernel yield)
+        lo, hi = p * 0.5, p
+        while _yield_one(sig, hi, props) > 0:
+            hi *= 2.0
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if _yield_one(sig, mid, props) > 0:
+                lo = mid
+            else:
+                hi = mid
+        px = OCR * hi
+        sv = np.zeros(NSTATV)
+        sv[K.S_PX] = px
+        sv[K.S_E] = e0
+        sv[K.S_V0] = 1.0 + e0
+        return sig, sv
+
+    def yield_value(self, stress, statev) -> np.ndarray:
+        """Normalised yield function of soil-convention stresses (see ``_kernels.fnorm``)."""
+        sig = np.ascontiguousarray(np.atleast_2d(stress), float)
+        sv = np.ascontiguousarray(np.atleast_2d(statev), float)
+        out = np.empty(sig.shape[0])
+        K.yield_batch(sig, sv, self.props, out)
+        return out
+
+
+def _yield_one(sig, px, props):
+    sv = np.zeros((1, NSTATV))
+    sv[0, K.S_PX] = px
+    out = np.empty(1)
+    K.yield_batch(np.atleast_2d(sig), sv, props, out)
+    return out[0]
+
+
+# ---------------------------------------------------------------- FE interface
+class ConstitutiveError(RuntimeError):
+    """Raised by the Python API when a kernel reports a failure status."""
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    """Result of :func:`update` / :func:`update_batch`; unpacks as
+    ``stress, statev, ddsdde, status``."""
+    stress: np.ndarray
+    statev: np.ndarray
+    ddsdde: np.ndarray
+    status: Union[int, np.ndarray]
+
+    def __iter__(self):
+        return iter((self.stress, self.statev, self.ddsdde, self.status))
+
+
+def _props_of(model):
+    if isinstance(model, CriticalStateModel):
+        return model.props
+    p = np.ascontiguousarray(model, dtype=float)
+    if p.shape != (K.NPROPS,):
+        raise ValueError(f"props must be a CriticalStateModel or an array of {K.NPROPS}")
+    return p
+
+
+def _check_inputs(stress, statev, dstrain):
+    for name, a in (("stress", stress), ("statev", statev), ("dstrain", dstrain)):
+        if not np.all(np.isfinite(a)):
+            bad = np.argwhere(~np.isfinite(a))
+            raise ValueError(f"{name} contains NaN or inf (allowed: finite values) at "
+                             f"index {tuple(bad[0])}")
+    if np.any(statev[..., K.S_PX] <= 0):
+        raise ValueError("statev p_x (index 0) must be > 0 Pa (allowed range (0, inf))")
+
+
+def update_batch(stress, statev, dstrain, props, integrator: str = "implicit",
+                 convention: str = "fe", check: bool = True) -> UpdateResult:
+    """Update N points: stress (N, 6), statev (N, NSTATV), dstrain (N, 6) engineering shear,
+    Voigt order 11,22,33,12,13,23. ``convention="fe"``: tension positive (Abaqus);
+    ``"soil"``: compression positive. Returns stress, statev, ddsdde (N, 6, 6) =
+    d(dsigma)/d(deps) (identical in both conventions), status (N,) int.
+    With ``check=True`` any failure raises :class:`ConstitutiveError` listing the
+    statuses; with ``check=False`` inspect ``status`` yourself (failed points keep their
+    input state)."""
+    if convention not in ("fe", "soil"):
+        raise ValueError(f"convention must be 'fe' or 'soil', got {convention!r}")
+    pr = _props_of(props)
+    sig = np.ascontiguousarray(np.atleast_2d(stress), float)
+    sv = np.ascontiguousarray(np.atleast_2d(statev), float)
+    de = np.ascontiguousarray(np.atleast_2d(dstrain), float)
+    if sig.shape[1] != 6 or de.shape[1] != 6 or sv.shape[1] != NSTATV:
+        raise ValueError(f"shapes must be (N, 6), (N, {NSTATV}), (N, 6)")
+    _check_inputs(sig, sv, de)
+    if convention == "fe":
+        sig = np.ascontiguousarray(fe_to_soil(sig))
+        de = np.ascontiguousarray(fe_to_soil(de))
+    n = sig.shape[0]
+    so = np.empty_like(sig)
+    svo = np.empty_like(sv)
+    D = np.empty((n, 6, 6))
+    st = np.empty(n, dtype=np.int64)
+    if integrator == "implicit":
+        K.implicit_batch(sig, sv, de, pr, so, svo, D, st)
+    elif integrator == "explicit":
+        K.explicit_batch(sig, sv, de, pr, so, svo, D, st)
+    else:
+        raise ValueError(f"integrator must be 'implicit' or 'explicit', got {integrator!r}")
+    if check and np.any(st != K.OK):
+        codes, counts = np.unique(st[st != K.OK], return_counts=True)
+        msg = ", ".join(f"{STATUS[int(c)]} ({int(c)}): {int(k)} point(s)"
+                        for c, k in zip(codes, counts))
+        raise ConstitutiveError(f"constitutive update failed: {msg}")
+    if convention == "fe":
+        so = soil_to_fe(so)
+    return UpdateResult(so, svo, D, st)
+
+
+def update(stress, statev, dstrain, props, integrator: str = "implicit",
+           convention: str = "fe", check: bool = True) -> UpdateResult:
+    """One point: ``update(stress (6,), statev (NSTATV,), dstrain (6,), props)`` ->
+    ``(stress, statev, ddsdde (6, 6), status)``. See :func:`update_batch`."""
+    r = update_batch(np.reshape(stress, (1, 6)), np.reshape(statev, (1, NSTATV)),
+                     np.reshape(dstrain, (1, 6)), props, integrator, convention, check)
+    return UpdateResult(r.stress[0], r.statev[0], r.ddsdde[0], int(r.status[0]))
+
+
+def check_initial_state(model: CriticalStateModel, stress, statev, convention="soil",
+                        tol: float = 1e-9):
+    """ValueError if a state lies outside the yield surface (normalised f > tol)."""
+    sig = np.atleast_2d(stress)
+    if convention == "fe":
+        sig = fe_to_soil(sig)
+    f = model.yield_value(sig, statev)
+    if np.any(f > tol):
+        raise ValueError(f"initial state is outside the yield surface (normalised f = "
+                         f"{f.max():.3g}; allowed range f <= 0)")
