@@ -174,9 +174,9 @@ def angular_distribution(net: Any, n_bins: int = 36, reference: str | float = "s
     if k < 2 or k != n_bins:
         raise ValueError(f"n_bins must be an integer >= 2, got {n_bins!r}")
     offset = float(_finite_array(offset, "offset", ndim=0))
+    f = _contact_force(net, forces, force)
     alpha = contact_angles(net, reference=reference, stress=stress, dim=dim, plane=plane)
     c = len(alpha) // 2
-    f = _contact_force(net, forces, force)
     f2 = np.concatenate([f, f])
     width = 2.0 * np.pi / k
     idx = np.floor(np.mod(alpha - offset, 2.0 * np.pi) / width).astype(np.int64)
