@@ -10,6 +10,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
+# fast-math without the no-NaN/no-inf assumptions (the kernels test for them)
+_FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
 # ---------------------------------------------------------------- layouts
 P_MODEL, P_MC, P_ME, P_K, P_N, P_LAM, P_KAP, P_NU, P_EMODE, P_G, P_PMIN, P_FLOW, \
     P_VMODE, P_TOL, P_MAXIT, P_MAXSUB, P_STOL, P_FTOL, P_MAXSTEPS = range(19)
@@ -36,7 +39,7 @@ SQ6 = math.sqrt(6.0)
 C3 = 1.5 * math.sqrt(3.0)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def pel(pn, de, a, pmin):
     """Elastic mean stress after elastic volumetric strain ``de`` from ``pn``:
     dp = K de with K = a max(p, pmin) (a = v/kappa), integrated exactly.
@@ -55,7 +58,7 @@ def pel(pn, de, a, pmin):
     return p, a * p
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def lode(x3, alpha):
     """g(sin3theta) = M(theta)/M_c (Sheng et al. 2000) and dg/dsin3theta."""
     if alpha == 1.0:
@@ -66,17 +69,14 @@ def lode(x3, alpha):
     return g, 0.25 * g * (1.0 - a4) / den
 
 
-@njit(cache=True)
-def sin3theta_and_grad(s0, s1, s2, s3, s4, s5, grad):
+@njit(cache=True, fastmath=_FM)
+def sin3theta_grad(s0, s1, s2, s3, s4, s5):
     """sin(3 theta) of a deviator (Voigt) and its gradient w.r.t. stress (tensor
-    components written into ``grad``). Returns sin3theta (clipped to [-1, 1])."""
+    components), as a 7-tuple (x, g0..g5); x clipped to [-1, 1] (gradient 0 there)."""
     J2 = 0.5 * (s0 * s0 + s1 * s1 + s2 * s2) + s3 * s3 + s4 * s4 + s5 * s5
     if J2 <= 0.0:
-        for i in range(6):
-            grad[i] = 0.0
-        return 1.0
+        return 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     J3 = (s0 * (s1 * s2 - s5 * s5) - s3 * (s3 * s2 - s5 * s4) + s4 * (s3 * s5 - s1 * s4))
-    # (s.s) components
     t0 = s0 * s0 + s3 * s3 + s4 * s4
     t1 = s3 * s3 + s1 * s1 + s5 * s5
     t2 = s4 * s4 + s5 * s5 + s2 * s2
@@ -85,27 +85,27 @@ def sin3theta_and_grad(s0, s1, s2, s3, s4, s5, grad):
     t5 = s3 * s4 + s1 * s5 + s5 * s2
     J215 = J2 ** 1.5
     x = C3 * J3 / J215
+    if x >= 1.0:
+        return 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if x <= -1.0:
+        return -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     c1 = C3 / J215
     c2 = 1.5 * x / J2
     tr = 2.0 / 3.0 * J2
-    grad[0] = c1 * (t0 - tr) - c2 * s0
-    grad[1] = c1 * (t1 - tr) - c2 * s1
-    grad[2] = c1 * (t2 - tr) - c2 * s2
-    grad[3] = c1 * t3 - c2 * s3
-    grad[4] = c1 * t4 - c2 * s4
-    grad[5] = c1 * t5 - c2 * s5
-    if x > 1.0:
-        x = 1.0
-        for i in range(6):
-            grad[i] = 0.0
-    elif x < -1.0:
-        x = -1.0
-        for i in range(6):
-            grad[i] = 0.0
-    return x
+    return (x, c1 * (t0 - tr) - c2 * s0, c1 * (t1 - tr) - c2 * s1, c1 * (t2 - tr) - c2 * s2,
+            c1 * t3 - c2 * s3, c1 * t4 - c2 * s4, c1 * t5 - c2 * s5)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
+def sin3theta_and_grad(s0, s1, s2, s3, s4, s5, grad):
+    """As :func:`sin3theta_grad`, writing the gradient into ``grad``."""
+    r = sin3theta_grad(s0, s1, s2, s3, s4, s5)
+    for i in range(6):
+        grad[i] = r[i + 1]
+    return r[0]
+
+
+@njit(cache=True, fastmath=_FM)
 def fnorm(model, p, q, px, g, props):
     """Normalised yield function (dimensionless, 0 on the surface, < 0 inside):
     OCC (q + M p ln(p/px))/px, MCC (q^2 + M^2 p (p - px))/px^2,
@@ -122,7 +122,7 @@ def fnorm(model, p, q, px, g, props):
     return (p * r ** (1.0 / props[P_N]) + p - px) / px
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props):
     """Residuals of the reduced return mapping in (x = d eps_v^p, w) and everything the
     Jacobian and the tangent need. w = q (OCC, MCC) or rho with q = k g p rho^beta (S).
@@ -141,17 +141,29 @@ def _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props):
         m = 1.0 / n
         ke = k * g
         beta = n / (1.0 - n) if n > 0.5 else 1.0
-        r = w ** beta
-        rm = w ** (beta * m)
-        t = w ** (beta * (m - 1.0))
+        if w > 0.0:
+            lw = math.log(w)
+            r = math.exp(beta * lw)
+            rm = math.exp(beta * m * lw)
+            t = rm / r                      # w^(beta (m-1))
+            wb1 = r / w                     # w^(beta-1)
+            wbm1 = rm / w                   # w^(beta m - 1)
+            wt1 = t / w                     # w^(beta (m-1) - 1)
+        else:
+            r = 0.0
+            rm = 0.0
+            t = 0.0
+            wb1 = 1.0 if beta == 1.0 else 0.0
+            wbm1 = 0.0
+            wt1 = 1.0 if n >= 0.5 else 0.0
         q = ke * p * r
-        Qw = ke * p * beta * w ** (beta - 1.0)
+        Qw = ke * p * beta * wb1
         Qp = ke * r
         Qg = k * p * r
         # R1 = F/p
         R1 = rm + 1.0 - px / p
         F_p = px / (p * p)
-        F_w = beta * m * w ** (beta * m - 1.0)
+        F_w = beta * m * wbm1
         F_px = -1.0 / p
         F_g = 0.0
         if flow == FLOW_ASSOC:
@@ -162,12 +174,12 @@ def _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props):
             Pp_px = 0.0
             Pp_g = 0.0
             Pq_p = 0.0
-            Pq_w = m * beta * (m - 1.0) * w ** (beta * (m - 1.0) - 1.0) / ke
+            Pq_w = m * beta * (m - 1.0) * wt1 / ke
             Pq_px = 0.0
             Pq_g = -Pq / g
         else:
             eta = ke * r
-            de_w = ke * beta * w ** (beta - 1.0)
+            de_w = ke * beta * wb1
             Pp = M * M - eta * eta
             Pq = 2.0 * eta
             Pp_p = 0.0
@@ -253,7 +265,7 @@ def _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props):
             p, q, px, Kt, Qw, Qp, Qg)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def _elastic_moduli(pn, v, props):
     kap = props[P_KAP]
     a = v / kap
@@ -266,7 +278,7 @@ def _elastic_moduli(pn, v, props):
     return a, G
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def _write_dev_tangent(D, G, fac):
     """D += fac * 2G I_dev (engineering strain -> stress)."""
     for i in range(3):
@@ -276,7 +288,7 @@ def _write_dev_tangent(D, G, fac):
         D[i, i] += fac * G
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
     """One closest-point (backward Euler) return-mapping step. Returns a status code."""
     model = int(props[P_MODEL])
@@ -302,12 +314,12 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
     qtr = SQ32 * snorm
     ptr, Ktr = pel(pn, dev, a, pmin)
     alpha = props[P_ME] / props[P_MC]
-    gx = np.zeros(6)
     iso = qtr <= 1e-13 * max(abs(ptr), pxn)
     if alpha != 1.0 and not iso:
-        x3 = sin3theta_and_grad(st0, st1, st2, st3, st4, st5, gx)
-        g, dg = lode(x3, alpha)
+        gx = sin3theta_grad(st0, st1, st2, st3, st4, st5)
+        g, dg = lode(gx[0], alpha)
     else:
+        gx = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         g, dg = 1.0, 0.0
     ftr = fnorm(model, ptr, qtr, pxn, g, props)
     e_new = (1.0 + en) * math.exp(-dev) - 1.0
@@ -476,8 +488,8 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
                 cg = 2.0 * G * dg
                 for j in range(6):
                     mj = 1.0 if j < 3 else 0.0
-                    aj = Pe * mj + Pq * SQ6 * G * nh[j] + Pg * cg * gx[j]
-                    bj = Qe * mj + Qq * SQ6 * G * nh[j] + Qgt * cg * gx[j]
+                    aj = Pe * mj + Pq * SQ6 * G * nh[j] + Pg * cg * gx[j + 1]
+                    bj = Qe * mj + Qq * SQ6 * G * nh[j] + Qgt * cg * gx[j + 1]
                     for i in range(6):
                         mi = 1.0 if i < 3 else 0.0
                         D[i, j] = mi * aj + SQ23 * nh[i] * bj - ratio * 2.0 * G * nh[i] * nh[j]
@@ -500,7 +512,7 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
     return OK
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def _finite(x):
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
@@ -508,7 +520,7 @@ def _finite(x):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
     """Implicit update with automatic subdivision of the increment (2, 4, ... 2^MAXSUB
     equal parts) when Newton fails. The tangent of a subdivided increment is the
@@ -557,7 +569,7 @@ def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
 
 
 # ====================================================================== explicit
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def _grads(model, flow, sig, px, props, fa, ga, gx):
     """Gradient of the raw yield function (tensor components) into ``fa``, flow direction
     into ``ga``; returns (F_norm, F_px, tr(g) = g_p, g_q)."""
@@ -630,7 +642,7 @@ def _grads(model, flow, sig, px, props, fa, ga, gx):
     return Fn, Fpx, Gp, Gq
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def _elastic_D(p, a, G, pmin, De):
     K = a * max(p, pmin)
     for i in range(6):
@@ -642,7 +654,7 @@ def _elastic_D(p, a, G, pmin, De):
     _write_dev_tangent(De, G, 1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def _elastic_trial(sig, de, alpha_, a, G, pmin, out):
     pn = (sig[0] + sig[1] + sig[2]) / 3.0
     dev = alpha_ * (de[0] + de[1] + de[2])
@@ -654,7 +666,7 @@ def _elastic_trial(sig, de, alpha_, a, G, pmin, out):
         out[i] = sig[i] + G * alpha_ * de[i]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def _fval(model, sig, px, props):
     p = (sig[0] + sig[1] + sig[2]) / 3.0
     s0 = sig[0] - p
@@ -671,7 +683,7 @@ def _fval(model, sig, px, props):
     return fnorm(model, p, q, px, g, props)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def _plastic_rate(model, flow, sig, px, de, a, b, G, props, dsig, fa, ga, gx, De, Dg):
     """Forward-Euler elastoplastic increment for strain ``de``: writes dsig; returns
     (dpx, dlam * g_p, dlam * g_q)."""
@@ -702,7 +714,7 @@ def _plastic_rate(model, flow, sig, px, de, a, b, G, props, dsig, fa, ga, gx, De
     return dl * b * px * Gp, dl * Gp, dl * Gq
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def explicit_update(sig, sv, de, props, sig_out, sv_out, D):
     """Explicit modified-Euler substepping with error control and consistent drift
     correction (Sloan, Abbo & Sheng 2001). Returns a status code; D = continuum
@@ -950,19 +962,19 @@ def explicit_update(sig, sv, de, props, sig_out, sv_out, D):
 
 
 # ====================================================================== batches
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=_FM)
 def implicit_batch(sig, sv, de, props, sig_out, sv_out, D, status):
     for i in prange(sig.shape[0]):
         status[i] = implicit_update(sig[i], sv[i], de[i], props, sig_out[i], sv_out[i], D[i])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=_FM)
 def explicit_batch(sig, sv, de, props, sig_out, sv_out, D, status):
     for i in prange(sig.shape[0]):
         status[i] = explicit_update(sig[i], sv[i], de[i], props, sig_out[i], sv_out[i], D[i])
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FM)
 def yield_batch(sig, sv, props, out):
     model = int(props[P_MODEL])
     for i in range(sig.shape[0]):

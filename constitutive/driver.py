@@ -1,0 +1,258 @@
+"""Material-point driver: runs a :mod:`constitutive.paths` loading path (mixed stress and
+strain control) through the constitutive update, with Newton on the unknown strain
+components using the returned tangent.
+
+Everything is in the soil convention (compression positive). 2D paths are run in plane
+strain (eps_33 = gamma_13 = gamma_23 = 0) with the 2D definitions of p and q of
+``constitutive.paths``. Small strains: strains are summed; shear kinematics (simple/pure)
+does not matter for the isotropic small-strain model and rotations are ignored.
+
+Each increment solves ``A sigma(d_eps) + B d_eps = c0 + c1 dt`` (from
+``Segment.constraint_rows``) by Newton: J = A D + B with D the tangent of the update.
+Stress-driven segments (no nonzero strain rate, e.g. isotropic compression) ramp their
+stress targets linearly in ``n_steps`` increments; strain-driven segments take ``n_steps``
+equal time steps when the end time is known (time, or a prescribed strain) and otherwise
+steps of ``dstrain`` on the largest prescribed rate, the last one cut to land on the end
+condition.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from . import _kernels as K
+from . import paths as P
+from .conventions import strain_to_tensor, stress_to_tensor
+from .model import CriticalStateModel, update_batch, check_initial_state
+
+_IDX2 = (0, 1, 3)  # 2D components 11, 22, 12 in the 3D Voigt vector
+
+
+@dataclass(frozen=True)
+class DriverResult:
+    """Time series of a driven path (soil convention, compression positive).
+
+    ``stress``/``strain`` (n, 3, 3) tensors (strain = tensor strain, summed small
+    increments); ``p``, ``q``, ``eta``, ``ev``, ``eq`` as defined in ``constitutive.paths``
+    for the path's dim; ``e`` void ratio; ``statev`` (n, NSTATV); ``segment`` index;
+    ``iterations`` Newton iterations of each increment (0 for the initial row);
+    ``status`` 0 when the whole path ran, else a ``_kernels`` code (e.g.
+    UNBOUNDED_STRAIN) with ``message``; the rows up to the failure are kept (no NaN)."""
+    time: np.ndarray
+    stress: np.ndarray
+    strain: np.ndarray
+    p: np.ndarray
+    q: np.ndarray
+    eta: np.ndarray
+    ev: np.ndarray
+    eq: np.ndarray
+    e: np.ndarray
+    statev: np.ndarray
+    segment: np.ndarray
+    iterations: np.ndarray
+    status: int
+    message: str
+
+
+class _Fail(Exception):
+    def __init__(self, code, msg):
+        super().__init__(msg)
+        self.code = code
+
+
+def _embed(seg: P.Segment, A, B, c0, c1):
+    if seg.dim == 3:
+        return A, B, c0, c1
+    A6 = np.zeros((6, 6)); B6 = np.zeros((6, 6)); c06 = np.zeros(6); c16 = np.zeros(6)
+    for r, i in enumerate(_IDX2):
+        for c, j in enumerate(_IDX2):
+            A6[i, j] = A[r, c]
+            B6[i, j] = B[r, c]
+        c06[i] = c0[r]
+        c16[i] = c1[r]
+    for i in (2, 4, 5):
+        B6[i, i] = 1.0
+    return A6, B6, c06, c16
+
+
+def _stress_vec_for(seg, sig6):
+    return sig6 if seg.dim == 3 else sig6[list(_IDX2)]
+
+
+class _Runner:
+    def __init__(self, model, integrator, rtol, maxit, max_dstrain):
+        self.props = model.props
+        self.integrator = integrator
+        self.rtol = rtol
+        self.maxit = maxit
+        self.max_dstrain = max_dstrain
+        self.D = None
+
+    def increment(self, sig, sv, A, B, c):
+        """Solve one increment; returns (sig, sv, d_eps, iterations)."""
+        scale = max(np.max(np.abs(sig[:3])), 1.0)
+        strain_rows = ~A.any(axis=1)
+        d = np.zeros(6)
+        D = self.D
+        if D is None:
+            r = update_batch(sig[None], sv[None], d[None], self.props, self.integrator,
+                             "soil", check=False)
+            D = r.ddsdde[0]
+        # predictor with the last tangent
+        J = A @ D + B
+        rhs = c - A @ sig
+        try:
+            d = np.linalg.solve(J, rhs)
+        except np.linalg.LinAlgError:
+            d = np.where(strain_rows, c, 0.0)
+        for it in range(1, self.maxit + 1):
+            if not np.all(np.isfinite(d)) or np.max(np.abs(d)) > self.max_dstrain:
+                raise _Fail(K.UNBOUNDED_STRAIN, "unbounded strain: the strain increment "
+                            f"needed exceeds {self.max_dstrain} (stress control beyond the "
+                            "limit state, e.g. the critical-state line)")
+            r = update_batch(sig[None], sv[None], d[None], self.props, self.integrator,
+                             "soil", check=False)
+            if r.status[0] != K.OK:
+                raise _Fail(int(r.status[0]), f"update failed: {K.STATUS[int(r.status[0])]}")
+            s_new = r.stress[0]
+            D = r.ddsdde[0]
+            res = A @ s_new + B @ d - c
+            # stress rows measured against the stress level, strain rows exact
+            err = np.max(np.abs(res[~strain_rows])) / scale if (~strain_rows).any() else 0.0
+            if err <= self.rtol:
+                self.D = D
+                return s_new, r.statev[0], d, it
+            J = A @ D + B
+            try:
+                dd = np.linalg.solve(J, res)
+            except np.linalg.LinAlgError:
+                raise _Fail(K.UNBOUNDED_STRAIN, "unbounded strain: singular control "
+                            "Jacobian (zero stiffness in a stress-controlled direction)")
+            if not np.all(np.isfinite(dd)) or np.linalg.cond(J) > 1e14:
+                raise _Fail(K.UNBOUNDED_STRAIN, "unbounded strain: singular control "
+                            "Jacobian (zero stiffness in a stress-controlled direction)")
+            d = d - dd
+        raise _Fail(K.UNBOUNDED_STRAIN if np.max(np.abs(d)) > 0.1 * self.max_dstrain
+                    else K.NO_CONVERGENCE,
+                    f"driver Newton did not converge in {self.maxit} iterations")
+
+
+def run_path(model: CriticalStateModel, path: P.Path, stress, statev,
+             integrator: str = "implicit", n_steps: int = 100, dstrain: float = 1e-3,
+             rtol: float = 1e-10, maxit: int = 25, max_dstrain: float = 0.05,
+             check_state: bool = True) -> DriverResult:
+    """Run ``path`` from ``stress`` (soil Voigt, Pa) and ``statev``.
+
+    ``n_steps``: increments per segment (stress-driven segments and strain-driven ones
+    whose end time is known); ``dstrain``: increment of the largest prescribed strain rate
+    otherwise. ``rtol``: Newton tolerance on the stress constraints relative to the stress
+    level. ``max_dstrain``: an increment needing a larger strain component returns status
+    UNBOUNDED_STRAIN (the path cannot be followed under stress control)."""
+    if not isinstance(path, P.Path):
+        if isinstance(path, P.Segment):
+            path = P.Path((path,))
+        else:
+            raise ValueError("path must be a constitutive.paths.Path or Segment")
+    if n_steps < 1:
+        raise ValueError(f"n_steps must be >= 1, got {n_steps}")
+    sig = np.asarray(stress, float).reshape(6).copy()
+    sv = np.asarray(statev, float).copy()
+    if not (np.all(np.isfinite(sig)) and np.all(np.isfinite(sv))):
+        raise ValueError("stress and statev must be finite")
+    if check_state:
+        check_initial_state(model, sig, sv)
+    run = _Runner(model, integrator, rtol, maxit, max_dstrain)
+    dim = path.dim
+    eps = np.zeros(6)
+    t = 0.0
+    rows = []
+
+    def record(seg_i, it):
+        S = stress_to_tensor(sig)
+        E = strain_to_tensor(eps)
+        rows.append((t, S, E, sv.copy(), seg_i, it))
+
+    record(0, 0)
+    status, message = K.OK, ""
+    try:
+        for si, seg in enumerate(path):
+            S0 = stress_to_tensor(sig)
+            E0 = strain_to_tensor(eps)
+            end = seg.end
+            q_start = P.measure(end.quantity, S0, E0, 0.0, dim)
+            goal = end.goal(q_start)
+            tseg = 0.0
+            if seg.is_stress_driven():
+                start = _stress_vec_for(seg, sig).copy()
+                for k in range(1, n_steps + 1):
+                    A, B, c0, c1 = _embed(seg, *seg.constraint_rows(start, k / n_steps))
+                    sig, sv, d, it = run.increment(sig, sv, A, B, c0)
+                    eps = eps + d
+                    record(si, it)
+                continue
+            rates = seg.strain_rates_vector()
+            rmax = np.nanmax(np.abs(rates))
+            known_T = None
+            if end.quantity == "time":
+                known_T = goal
+            elif end.quantity in P._STRAIN_Q:
+                comp = end.quantity[1:]
+                if comp in seg.components:
+                    rk = rates[seg.components.index(comp)]
+                    if np.isfinite(rk) and rk != 0:
+                        known_T = (goal - q_start) / rk
+            A, B, c0, c1 = _embed(seg, *seg.constraint_rows())
+            if known_T is not None:
+                dt = known_T / n_steps
+                for k in range(n_steps):
+                    sig, sv, d, it = run.increment(sig, sv, A, B, c0 + c1 * dt)
+                    eps = eps + d
+                    t += dt
+                    record(si, it)
+                continue
+            dt = dstrain / rmax
+            for k in range(100000):
+                s_old, v_old, e_old = sig.copy(), sv.copy(), eps.copy()
+                s1, v1, d, it = run.increment(sig, sv, A, B, c0 + c1 * dt)
+                val = P.measure(end.quantity, stress_to_tensor(s1),
+                                strain_to_tensor(eps + d), tseg + dt, dim)
+                if not end.reached(q_start, val):
+                    sig, sv, eps = s1, v1, eps + d
+                    t += dt
+                    tseg += dt
+                    record(si, it)
+                    continue
+                # cut the last step onto the end condition (bisection on the time step)
+                lo, hi = 0.0, dt
+                for b in range(60):
+                    mid = 0.5 * (lo + hi)
+                    s1, v1, d, it = run.increment(s_old, v_old, A, B, c0 + c1 * mid)
+                    val = P.measure(end.quantity, stress_to_tensor(s1),
+                                    strain_to_tensor(e_old + d), tseg + mid, dim)
+                    if end.reached(q_start, val):
+                        hi = mid
+                    else:
+                        lo = mid
+                    if abs(val - goal) <= 1e-9 * max(abs(goal), 1e-12):
+                        break
+                sig, sv, eps = s1, v1, e_old + d
+                t += mid
+                record(si, it)
+                break
+    except _Fail as exc:
+        status, message = exc.code, str(exc)
+
+    T = np.array([r[0] for r in rows])
+    S = np.array([r[1] for r in rows])
+    E = np.array([r[2] for r in rows])
+    SV = np.array([r[3] for r in rows])
+    meas = lambda qn: np.array([P.measure(qn, s, e, 0.0, dim) for s, e in zip(S, E)])
+    p = meas("p")
+    q = meas("q")
+    return DriverResult(time=T, stress=S, strain=E, p=p, q=q, eta=q / p, ev=meas("ev"),
+                        eq=meas("eq"), e=SV[:, K.S_E], statev=SV,
+                        segment=np.array([r[4] for r in rows]),
+                        iterations=np.array([r[5] for r in rows]), status=status,
+                        message=message)
