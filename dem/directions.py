@@ -221,8 +221,8 @@ def snapshot_measures(net: ContactNetwork, n_bins: int = 36, threshold="mean",
     out.update(coordination_summary(net))
     fs = force_statistics(net, threshold=threshold)
     out.update({k: v for k, v in fs.items() if k != "n_contacts"})
-    out.update(fabric_summary(net, threshold=threshold))
     sw = strong_weak_fabric(net, threshold=threshold)
+    out.update(fabric_summary(net, threshold=threshold, _sw=sw))
     out["fabric_angle"] = fabric_angle(sw["all"], plane)
     out["strong_fabric_angle"] = fabric_angle(sw["strong"], plane) if sw["n_strong"] else float("nan")
     if net.dim == 3:

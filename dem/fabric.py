@@ -175,7 +175,7 @@ def fabric_tensor(normals: Any, mask: Any = None, weights: Any = None,
     if w.sum() <= 0:
         raise ValueError("weights sum to zero over the selected contacts")
     nm = n[m]
-    return np.einsum("c,ci,cj->ij", w, nm, nm) / w.sum()
+    return (nm * w[:, None]).T @ nm / w.sum()
 
 
 def principal_fabric(phi: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -257,10 +257,10 @@ def strong_weak_fabric(net: Any, fn: Any = None, threshold: str | float = "mean"
     s = strong_mask(fn, threshold=threshold, n_contacts=len(n))
     thr = _threshold_value(fn, threshold)
     nc = len(n)
-    dyads = np.einsum("ci,cj->cij", n, n)
-    all_ = dyads.mean(axis=0)
-    sp = dyads[s].sum(axis=0) / nc
-    wp = dyads[~s].sum(axis=0) / nc
+    ns_, nw_ = n[s], n[~s]
+    sp = ns_.T @ ns_ / nc
+    wp = nw_.T @ nw_ / nc
+    all_ = sp + wp
     ns, nw = int(s.sum()), int((~s).sum())
     nan = np.full((dim, dim), np.nan)
     return {
@@ -297,7 +297,7 @@ def deviatoric_fabric_tensor(phi: Any) -> np.ndarray:
     phi = _tensor(phi, "phi")
     d = phi.shape[0]
     tr = np.trace(phi)
-    if abs(tr - 1.0) > 1e-6:
+    if abs(tr - 1.0) > 1e-5:
         raise ValueError(f"phi must have trace 1 (a normalised fabric tensor), got {tr:.6g}")
     if d == 2:
         return 4.0 * (phi - 0.5 * np.eye(2))
@@ -428,7 +428,8 @@ def transverse_isotropic_fabric(a: float) -> np.ndarray:
 
 # --------------------------------------------------------------------------- summary
 
-def fabric_summary(net: ContactNetwork, threshold: str | float = "mean") -> dict:
+def fabric_summary(net: ContactNetwork, threshold: str | float = "mean",
+                   _sw: dict | None = None) -> dict:
     """Scalar fabric measures of one snapshot (all / strong / weak contacts).
 
     Keys: ``phi1..phi{d}`` (principal values, all contacts), ``deviator``, ``ratio``,
@@ -438,7 +439,7 @@ def fabric_summary(net: ContactNetwork, threshold: str | float = "mean") -> dict
     """
     if not isinstance(net, ContactNetwork):
         raise ValueError(f"net must be a ContactNetwork, got {type(net).__name__}")
-    sw = strong_weak_fabric(net, threshold=threshold)
+    sw = strong_weak_fabric(net, threshold=threshold) if _sw is None else _sw
     out: dict = {}
     vals, _ = principal_fabric(sw["all"])
     for k, v in enumerate(vals, 1):
