@@ -17,7 +17,10 @@ Conventions
   e_a is the σ3 direction and e_b the σ1 direction (the σ1–σ3 plane, σ1 at 90°); for
   ``reference="lab"`` the axes are given by ``plane`` ("xz" default: e_a = x, e_b = z, as
   in the X–Z rose diagrams of seed 003 Fig. 7). Every contact is counted in the
-  projection, whatever its out-of-plane component.
+  projection, whatever its out-of-plane component. Under axisymmetric stress (σ2 = σ3,
+  triaxial compression) the σ3 direction, hence the plane, is any direction normal to
+  σ1; the distribution is then statistically the same for every such plane. An exactly
+  isotropic stress has no σ1: the lab axes are used instead.
 * ``stress`` is compression positive (ContactNetwork convention).
 
 Binning and normalisation

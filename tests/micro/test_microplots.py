@@ -66,3 +66,15 @@ def test_multi_run_fabric_ratio_plot(tmp_path, synth):
         runs[name] = micro_series(sorted((run / "snapshots").glob("*.npz")))
     p = plot_fabric_ratio(runs, tmp_path / "fr.png")
     assert p.read_bytes()[:8] == PNG
+
+
+def test_single_snapshot_and_isotropic_stress(tmp_path, synth):
+    """One snapshot, isotropic stress: no β, no α (NaN), plots still written."""
+    run = tmp_path / "one"
+    (run / "snapshots").mkdir(parents=True)
+    rng = np.random.default_rng(3)
+    net = synth.make_network(synth.iso_normals_2d(800, rng), fn=rng.exponential(1, 800),
+                             meta={"strain": 0.0})
+    net.save(run / "snapshots" / "s0.npz")
+    written = write_micro_plots(run)
+    assert all(p.exists() for p in written.values())
