@@ -716,6 +716,26 @@ def _plastic_rate(model, flow, sig, px, de, a, b, G, props, dsig, fa, ga, gx, De
 
 @njit(cache=True, fastmath=_FM)
 def explicit_update(sig, sv, de, props, sig_out, sv_out, D):
+    """Explicit substepping update (see :func:`_explicit_core`); a failed point keeps its
+    input state and reports the status."""
+    st = _explicit_core(sig, sv, de, props, sig_out, sv_out, D)
+    if st == MAX_SUBSTEPS or st == NO_CONVERGENCE:
+        # documented fallback (e.g. the OCC vertex, where the associated flow direction
+        # is undefined and substepping chatters): the implicit return, flagged by a
+        # negative iteration count in statev[S_NIT]
+        st = implicit_update(sig, sv, de, props, sig_out, sv_out, D)
+        if st == OK:
+            sv_out[S_NIT] = -max(sv_out[S_NIT], 1.0)
+    if st != OK:
+        for i in range(6):
+            sig_out[i] = sig[i]
+        for i in range(sv.shape[0]):
+            sv_out[i] = sv[i]
+    return st
+
+
+@njit(cache=True, fastmath=_FM)
+def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
     """Explicit modified-Euler substepping with error control and consistent drift
     correction (Sloan, Abbo & Sheng 2001). Returns a status code; D = continuum
     elastoplastic tangent at the final state."""

@@ -91,7 +91,7 @@ class _Surface:
         _num("M_c", self.M_c, 0.0, None)
         me = self.M_c if self.M_e is None else self.M_e
         _num("M_e", me, 0.0, None)
-        _num("M_e/M_c", me / self.M_c, 0.6, 1.0, lo_open=False, hi_open=False)
+        _num("M_e/M_c", me / self.M_c, 0.62, 1.0, lo_open=False, hi_open=False)
 
     @property
     def alpha(self):

@@ -1,0 +1,171 @@
+"""Integrators: consistent tangent vs finite differences, yield consistency, elastic-plastic
+transitions, FE sign convention, implicit vs explicit, and the stability battery."""
+import zlib
+
+import numpy as np
+import pytest
+
+from constitutive import _kernels as K
+from constitutive.conventions import fe_to_soil
+from constitutive.model import update, update_batch, MCC, SSurface
+from conftest import MODELS, make
+
+
+def _random_states(m, N, rng, pmin_frac=0.1):
+    """Admissible random states: p_x log-uniform in [20, 2000] kPa, OCR log-uniform in
+    [1, 30] (20 % exactly 1, i.e. on the surface; heavily overconsolidated = dry side,
+    softening), 10 % with q = 0, 10 % at p = 1.5 p_min, random deviator directions
+    (all Lode angles) with q a random fraction of its value on the surface."""
+    px = 10 ** rng.uniform(np.log10(20e3), np.log10(2000e3), N)
+    ocr = 10 ** rng.uniform(0, np.log10(30), N)
+    ocr[rng.random(N) < 0.2] = 1.0
+    p = px / ocr
+    pmin = m.elasticity.p_min
+    near = rng.random(N) < pmin_frac
+    p[near] = 1.5 * pmin
+    d = rng.normal(size=(N, 6))
+    d[:, :3] -= d[:, :3].mean(axis=1, keepdims=True)
+    nrm = np.sqrt(1.5 * (np.sum(d[:, :3] ** 2, 1) + 2 * np.sum(d[:, 3:] ** 2, 1)))
+    d /= nrm[:, None]                                  # unit q
+    sig = np.zeros((N, 6))
+    sig[:, :3] = p[:, None]
+    sv = np.zeros((N, K.NSTATV))
+    sv[:, K.S_PX] = px
+    sv[:, K.S_E] = rng.uniform(0.5, 1.0, N)
+    sv[:, K.S_V0] = 1 + sv[:, K.S_E]
+    # largest q inside the surface along d: bisection on the kernel's yield function
+    lo = np.zeros(N)
+    hi = 4.0 * px
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        f = m.yield_value(sig + mid[:, None] * d, sv)
+        inside = f <= 0
+        lo = np.where(inside, mid, lo)
+        hi = np.where(inside, hi, mid)
+    frac = np.where(ocr == 1.0, 1.0, rng.uniform(0, 1, N))
+    frac[rng.random(N) < 0.1] = 0.0
+    sig = sig + (lo * frac)[:, None] * d
+    return sig, sv
+
+
+def _fd_tangent(m, sig, sv, de, h):
+    D = np.zeros((6, 6))
+    for j in range(6):
+        dp = de.copy(); dp[j] += h
+        dm = de.copy(); dm[j] -= h
+        D[:, j] = (update(sig, sv, dp, m, convention="soil").stress
+                   - update(sig, sv, dm, m, convention="soil").stress) / (2 * h)
+    return D
+
+
+@pytest.mark.parametrize("name", list(MODELS) + ["MCC-constG"])
+def test_consistent_tangent_matches_finite_differences(name):
+    if name == "MCC-constG":
+        m = make(MCC(1.2), G=8e6, tol=1e-15)
+    else:
+        m = MODELS[name](tol=1e-15)
+    rng = np.random.default_rng(11)
+    sig, sv = _random_states(m, 40, rng, pmin_frac=0.0)
+    checked = 0
+    for i in range(40):
+        de = rng.normal(size=6) * 2e-3
+        de[:3] += 2e-3
+        r = update(sig[i], sv[i], de, m, convention="soil")
+        if r.statev[K.S_PLASTIC] != 1.0:
+            continue
+        # central differences, h = 1e-6 |de|: truncation ~h^2 (1e-18) and round-off
+        # ~1e-16/1e-6 = 1e-10 relative, both far below the 1e-6 asserted
+        Dfd = _fd_tangent(m, sig[i], sv[i], de, 1e-6 * np.linalg.norm(de))
+        err = np.abs(r.ddsdde - Dfd).max() / np.abs(Dfd).max()
+        assert err <= 1e-6, (i, err)
+        checked += 1
+    assert checked >= 10
+
+
+@pytest.mark.parametrize("integrator", ["implicit", "explicit"])
+def test_elastic_plastic_transition_and_unloading(integrator):
+    m = make(MCC(1.2))
+    sig, sv = m.initial_state(p0=100e3, e0=0.8, OCR=1.2)
+    # loading in one increment from inside to beyond the surface
+    de = np.array([0.002, 0.002, 0.01, 0, 0, 0])
+    r = update(sig, sv, de, m, integrator=integrator, convention="soil")
+    assert r.statev[K.S_PLASTIC] == 1.0 and r.statev[K.S_PX] > sv[K.S_PX]
+    assert abs(m.yield_value(r.stress, r.statev)[0]) <= 1e-10
+    # elastic unloading from the plastic state: stays elastic, p_x unchanged
+    r2 = update(r.stress, r.statev, -0.3 * de, m, integrator=integrator, convention="soil")
+    assert r2.statev[K.S_PLASTIC] == 0.0 and r2.statev[K.S_PX] == r.statev[K.S_PX]
+    assert m.yield_value(r2.stress, r2.statev)[0] < 0
+    # elastic step on a hypoelastic law is path independent in p (exponential law exact)
+    kap, v = 0.05, 1 + r.statev[K.S_E]
+    p1 = r.stress[:3].mean()
+    assert r2.stress[:3].mean() == pytest.approx(p1 * np.exp(v / kap * (-0.3 * de[:3].sum())),
+                                                 rel=1e-12)
+
+
+def test_implicit_and_explicit_agree_on_small_steps():
+    m = make(SSurface(k=1.31, n=0.7, M_c=1.092, M_e=0.837))
+    sig, sv = m.initial_state(p0=100e3, e0=0.8)
+    de = np.array([-2e-5, -1e-5, 1e-4, 1e-5, 0, 2e-5])
+    a = (sig.copy(), sv.copy())
+    b = (sig.copy(), sv.copy())
+    for _ in range(500):
+        ra = update(*a, de, m, integrator="implicit", convention="soil")
+        rb = update(*b, de, m, integrator="explicit", convention="soil")
+        a, b = (ra.stress, ra.statev), (rb.stress, rb.statev)
+    # two different first/second-order schemes on 500 steps of 1e-4: they agree to the
+    # O(step) error of backward Euler (~1e-3), not to round-off
+    assert np.abs(a[0] - b[0]).max() / np.abs(a[0]).max() < 3e-3
+    assert a[1][0] == pytest.approx(b[1][0], rel=3e-3)
+
+
+def test_fe_convention_is_the_soil_convention_flipped():
+    m = make(MCC(1.2))
+    sig, sv = m.initial_state(p0=100e3, e0=0.8, q0=30e3)
+    de = np.array([1e-3, 2e-4, 3e-3, 1e-4, -2e-4, 3e-4])
+    soil = update(sig, sv, de, m, convention="soil")
+    fe = update(-sig, sv, -de, m, convention="fe")
+    assert np.array_equal(fe.stress, -soil.stress)
+    assert np.array_equal(fe.ddsdde, soil.ddsdde)   # d(dsigma)/d(deps): both signs flip
+    assert np.allclose(fe_to_soil(fe.stress), soil.stress, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("integrator", ["implicit", "explicit"])
+@pytest.mark.parametrize("name", ["OCC", "MCC", "S07", "S03", "S07-camclay"])
+def test_stability_battery(name, integrator):
+    m = MODELS[name]()
+    rng = np.random.default_rng(zlib.crc32(f"{name}-{integrator}".encode()))
+    N = 10_000
+    sig, sv = _random_states(m, N, rng)
+    assert np.all(m.yield_value(sig, sv) <= 1e-9)
+    d = rng.normal(size=(N, 6))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    de = d * rng.uniform(0, 0.05, N)[:, None]          # up to 5 % strain
+    r = update_batch(sig, sv, de, m, integrator=integrator, convention="soil", check=False)
+    assert np.all(np.isfinite(r.stress)) and np.all(np.isfinite(r.statev))
+    assert np.all(np.isfinite(r.ddsdde))
+    ok = r.status == K.OK
+    failures = {K.STATUS[int(c)]: int(np.sum(r.status == c)) for c in np.unique(r.status[~ok])}
+    # no silent failure: a failed point reports a status and keeps its input state
+    assert np.array_equal(r.stress[~ok], sig[~ok]) and np.array_equal(r.statev[~ok], sv[~ok])
+    # every returned state is admissible, plastic ones on the surface (1e-10 relative)
+    f = m.yield_value(r.stress[ok], r.statev[ok])
+    plastic = r.statev[ok, K.S_PLASTIC] == 1.0
+    assert np.all(f <= 1e-10), np.max(f)
+    # states returned into the apex (p < 1e-3 p_min, i.e. < 1 Pa, where the S-surface is
+    # almost vertical) are admissible (checked above) but only consistent to ~1e-9:
+    # excluded from the 1e-10 check and limited in number
+    at_apex = r.stress[ok, :3].mean(axis=1) < 1e-3 * m.elasticity.p_min
+    assert at_apex.sum() <= N // 1000
+    chk = plastic & ~at_apex
+    assert np.all(np.abs(f[chk]) <= 1e-10), np.max(np.abs(f[chk]))
+    assert np.all(r.stress[ok, :3].sum(axis=1) > 0)
+    assert plastic.sum() > N / 4
+    # known limitation, reported by status and not hidden: strongly dilating increments
+    # that drive a state near p_min towards the apex p -> 0 of the S-surface (infinite
+    # slope dq/dp there) may not converge. Anything else failing is a bug.
+    p0 = sig[:, :3].mean(axis=1)
+    apex = (de[:, :3].sum(axis=1) < 0) & (p0 < 0.1 * sv[:, K.S_PX])
+    assert np.all(apex[~ok]), (failures, np.where(~ok & ~apex)[0][:10])
+    assert (~ok).sum() <= N // 500, failures
+    print(f"{name} {integrator}: {int(ok.sum())} ok, failures {failures}, "
+          f"implicit fallbacks {int(np.sum(r.statev[ok, K.S_NIT] < 0))}")
