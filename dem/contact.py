@@ -21,8 +21,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 
+import llvmlite.binding as _llvm
 import numpy as np
-from numba import njit
+from numba import njit, uint64
+
+# The force loop reads and writes some twenty rows of per-pair arrays. Numba cannot tell
+# LLVM that they do not overlap, so the loop vectoriser must test it at run time; its
+# default budget for such tests (8 comparisons) is far too small and it would silently
+# fall back to scalar code, 2–3× slower. These options only raise that budget.
+_llvm.set_option("", "-runtime-memory-check-threshold=4096")
+_llvm.set_option("", "-vectorize-memory-check-threshold=4096")
 
 # layout of the packed law vector
 LAW_HERTZ = 0          # 0: linear spring, 1: Hertz–Mindlin
@@ -231,169 +239,188 @@ class ContactLaw:
         return kn, ks
 
 
-@njit(cache=True, inline="always")
-def pair_force(law, dt, lx, ly, lz, ri, rj, mi, mj,
-               dvx, dvy, dvz, wix, wiy, wiz, wjx, wjy, wjz, hist, p, out):
-    """Force of one contact; updates the tangential/rolling history ``hist[p]`` in place.
+# rows of the per-pair arrays (structure of arrays, so the force loop vectorises)
+PC_RI, PC_RJ, PC_MSTAR = 0, 1, 2                       # pair constants, set at list build
+G_L, G_DV, G_WI, G_WJ = 0, 3, 6, 9                      # gathered each step, 3 rows each
+O_F, O_TI, O_TJ = 0, 3, 6                               # force on j, torques on i and j
+O_EEL, O_DFRIC, O_DVISC, O_KN, O_SLIP, O_FNE = 9, 10, 11, 12, 13, 14
+O_ROWS = 15
 
-    (lx, ly, lz): branch vector x_j − x_i (m); (dvx, dvy, dvz): v_j − v_i including the
-    affine part L·l (m/s); w: angular velocities (rad/s); mi, mj masses (kg).
-    ``out[p]`` receives F (on j, 0:3), torque on i (3:6), torque on j (6:9), stored elastic
-    energy (9), frictional dissipation increment (10), viscous dissipation increment (11).
-    Returns the elastic normal force (N), or -1.0 when the pair is not in contact.
+
+@njit(cache=True, error_model="numpy")
+def contact_forces(lp, dt, p0, p1, pc, g, hs, o):
+    """Forces of pairs p0..p1−1, branch-free so that LLVM vectorises the loop.
+
+    lp: the packed law as a tuple (``tuple(law.to_array())``); pc: pair constants (r_i, r_j,
+    m* = m_i m_j/(m_i + m_j)); g: gathered per-step data — branch vector l = x_j − x_i (m),
+    relative velocity v_j − v_i including the affine part L·l (m/s), angular velocities of
+    i and j (rad/s); hs: history (shear force on j, rolling moment on j), updated in place;
+    o: outputs (rows ``O_*``): force on j, torques on i and j, stored elastic energy,
+    frictional and viscous dissipation of this step, normal tangent stiffness, sliding flag,
+    elastic normal force. Pairs not in contact get all outputs and history zero.
     """
-    d2 = lx * lx + ly * ly + lz * lz
-    rsum = ri + rj
-    if d2 >= rsum * rsum:
-        for k in range(6):
-            hist[p, k] = 0.0
-        for k in range(12):
-            out[p, k] = 0.0
-        return -1.0
-    d = math.sqrt(d2)
-    inv = 1.0 / d
-    nx = lx * inv
-    ny = ly * inv
-    nz = lz * inv
-    delta = rsum - d
-    ai = ri - 0.5 * delta
-    aj = rj - 0.5 * delta
-    rstar = ri * rj / rsum
-    mstar = mi * mj / (mi + mj)
-    # relative velocity of j with respect to i at the contact point
-    sx = ai * wix + aj * wjx
-    sy = ai * wiy + aj * wjy
-    sz = ai * wiz + aj * wjz
-    vx = dvx - (sy * nz - sz * ny)
-    vy = dvy - (sz * nx - sx * nz)
-    vz = dvz - (sx * ny - sy * nx)
-    vn = vx * nx + vy * ny + vz * nz
-    vtx = vx - vn * nx
-    vty = vy - vn * ny
-    vtz = vz - vn * nz
-
-    if law[LAW_HERTZ] > 0.0:
+    hertz = lp[LAW_HERTZ] > 0.0
+    kn0, knr, ks0, ksr = lp[LAW_KN], lp[LAW_KN_PER_R], lp[LAW_KS], lp[LAW_KS_PER_R]
+    estar, gstar, mu = lp[LAW_ESTAR], lp[LAW_GSTAR], lp[LAW_MU]
+    zeta_n, zeta_t = lp[LAW_ZETA_N], lp[LAW_ZETA_T]
+    # an unsigned index spares Numba's negative-index wraparound, which blocks vectorising
+    for q in range(p1 - p0):
+        p = uint64(p0) + uint64(q)
+        ri = pc[PC_RI, p]
+        rj = pc[PC_RJ, p]
+        lx = g[0, p]
+        ly = g[1, p]
+        lz = g[2, p]
+        rsum = ri + rj
+        d2 = lx * lx + ly * ly + lz * lz
+        c = 1.0 if d2 < rsum * rsum else 0.0
+        d = math.sqrt(d2)
+        inv = 1.0 / d
+        nx = lx * inv
+        ny = ly * inv
+        nz = lz * inv
+        delta = max(rsum - d, 0.0)
+        ai = ri - 0.5 * delta
+        aj = rj - 0.5 * delta
+        rstar = ri * rj / rsum
+        wix = g[6, p]
+        wiy = g[7, p]
+        wiz = g[8, p]
+        wjx = g[9, p]
+        wjy = g[10, p]
+        wjz = g[11, p]
+        # relative velocity of j with respect to i at the contact point
+        sx = ai * wix + aj * wjx
+        sy = ai * wiy + aj * wjy
+        sz = ai * wiz + aj * wjz
+        vx = g[3, p] - (sy * nz - sz * ny)
+        vy = g[4, p] - (sz * nx - sx * nz)
+        vz = g[5, p] - (sx * ny - sy * nx)
+        vn = vx * nx + vy * ny + vz * nz
+        vtx = vx - vn * nx
+        vty = vy - vn * ny
+        vtz = vz - vn * nz
         sq = math.sqrt(rstar * delta)
-        kn = 2.0 * law[LAW_ESTAR] * sq
-        fne = (2.0 / 3.0) * kn * delta
-        ks = 8.0 * law[LAW_GSTAR] * sq
-        e_n = 0.4 * fne * delta
-    else:
-        reff = 2.0 * rstar
-        kn = law[LAW_KN] + law[LAW_KN_PER_R] * reff
-        ks = law[LAW_KS] + law[LAW_KS_PER_R] * reff
-        fne = kn * delta
-        e_n = 0.5 * fne * delta
-    cn = 2.0 * law[LAW_ZETA_N] * math.sqrt(mstar * kn)
-    fn = fne - cn * vn
-    dvisc = cn * vn * vn * dt
+        kn = 2.0 * estar * sq if hertz else kn0 + knr * 2.0 * rstar
+        ks = 8.0 * gstar * sq if hertz else ks0 + ksr * 2.0 * rstar
+        fne = (2.0 / 3.0) * kn * delta if hertz else kn * delta
+        e_n = (0.4 if hertz else 0.5) * fne * delta
+        mstar = pc[PC_MSTAR, p]
+        cn = 2.0 * zeta_n * math.sqrt(mstar * kn)
+        fn = fne - cn * vn
+        dvisc = cn * vn * vn * dt
 
-    # carry the stored shear force into the current tangent plane (keep its magnitude),
-    # then spin it with the pair about the normal
-    fsx = hist[p, 0]
-    fsy = hist[p, 1]
-    fsz = hist[p, 2]
-    old2 = fsx * fsx + fsy * fsy + fsz * fsz
-    if old2 > 0.0:
+        # carry the stored shear force into the current tangent plane keeping its
+        # magnitude, spin it with the pair about the normal, then add the increment
+        fsx = hs[0, p]
+        fsy = hs[1, p]
+        fsz = hs[2, p]
+        old2 = fsx * fsx + fsy * fsy + fsz * fsz
         fdn = fsx * nx + fsy * ny + fsz * nz
         fsx -= fdn * nx
         fsy -= fdn * ny
         fsz -= fdn * nz
         new2 = fsx * fsx + fsy * fsy + fsz * fsz
-        if new2 > 0.0:
-            sc = math.sqrt(old2 / new2)
-            fsx *= sc
-            fsy *= sc
-            fsz *= sc
+        sc = math.sqrt(old2 / max(new2, 1e-300))
         tw = 0.5 * dt * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
         cx = ny * fsz - nz * fsy
         cy = nz * fsx - nx * fsz
         cz = nx * fsy - ny * fsx
-        fsx += tw * cx
-        fsy += tw * cy
-        fsz += tw * cz
-    fsx -= ks * vtx * dt
-    fsy -= ks * vty * dt
-    fsz -= ks * vtz * dt
-    fmax = law[LAW_MU] * max(fne, 0.0)
-    fs2 = fsx * fsx + fsy * fsy + fsz * fsz
-    dfric = 0.0
-    ct = 2.0 * law[LAW_ZETA_T] * math.sqrt(mstar * ks)
-    if fs2 > fmax * fmax:
+        fsx = sc * (fsx + tw * cx) - ks * vtx * dt
+        fsy = sc * (fsy + tw * cy) - ks * vty * dt
+        fsz = sc * (fsz + tw * cz) - ks * vtz * dt
+        # Coulomb cap on the elastic normal force; a sliding contact has no shear dashpot
+        fmax = mu * fne
+        fs2 = fsx * fsx + fsy * fsy + fsz * fsz
+        slide = fs2 > fmax * fmax
         fsn = math.sqrt(fs2)
-        sc = fmax / fsn
-        fsx *= sc
-        fsy *= sc
-        fsz *= sc
-        dfric = (fsn - fmax) * fmax / ks
-        ct = 0.0  # a sliding contact has no tangential dashpot
-    e_t = 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
-    hist[p, 0] = fsx
-    hist[p, 1] = fsy
-    hist[p, 2] = fsz
-    ftx = fsx - ct * vtx
-    fty = fsy - ct * vty
-    ftz = fsz - ct * vtz
-    dvisc += ct * (vtx * vtx + vty * vty + vtz * vtz) * dt
+        cap = fmax / fsn if slide else 1.0
+        fsx *= cap * c
+        fsy *= cap * c
+        fsz *= cap * c
+        inv_ks = 1.0 / ks
+        dfric = (fsn - fmax) * fmax * inv_ks if slide else 0.0
+        ct = 0.0 if slide else 2.0 * zeta_t * math.sqrt(mstar * ks)
+        e_t = 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) * inv_ks
+        hs[0, p] = fsx
+        hs[1, p] = fsy
+        hs[2, p] = fsz
+        ftx = fsx - ct * vtx * c
+        fty = fsy - ct * vty * c
+        ftz = fsz - ct * vtz * c
+        dvisc += ct * (vtx * vtx + vty * vty + vtz * vtz) * dt
+        # torques of the tangential force: on i (a_i n) x (-F), on j (-a_j n) x F
+        qx = ny * ftz - nz * fty
+        qy = nz * ftx - nx * ftz
+        qz = nx * fty - ny * ftx
+        fn *= c
+        o[0, p] = fn * nx + ftx
+        o[1, p] = fn * ny + fty
+        o[2, p] = fn * nz + ftz
+        o[3, p] = -ai * qx
+        o[4, p] = -ai * qy
+        o[5, p] = -ai * qz
+        o[6, p] = -aj * qx
+        o[7, p] = -aj * qy
+        o[8, p] = -aj * qz
+        o[9, p] = (e_n + e_t) * c
+        o[10, p] = dfric * c
+        o[11, p] = dvisc * c
+        o[12, p] = kn * c
+        o[13, p] = c if (slide and fne > 0.0 and mu > 0.0) else 0.0
+        o[14, p] = fne * c
 
-    # torques of the tangential force: on i (a_i n) x (-F), on j (-a_j n) x F
-    qx = ny * ftz - nz * fty
-    qy = nz * ftx - nx * ftz
-    qz = nx * fty - ny * ftx
-    tix = -ai * qx
-    tiy = -ai * qy
-    tiz = -ai * qz
-    tjx = -aj * qx
-    tjy = -aj * qy
-    tjz = -aj * qz
 
-    e_r = 0.0
-    if law[LAW_MU_R] > 0.0:
-        kr = law[LAW_KR] * ks * rstar * rstar
-        mx = hist[p, 3]
-        my = hist[p, 4]
-        mz = hist[p, 5]
+@njit(cache=True, error_model="numpy")
+def rolling_moments(lp, dt, p0, p1, pc, g, hs, o):
+    """Elastic–perfectly-plastic rolling resistance of pairs p0..p1−1 (after
+    ``contact_forces``): adds the moment to the torques, its energy and slip dissipation."""
+    mu_r, kr_f, hertz = lp[LAW_MU_R], lp[LAW_KR], lp[LAW_HERTZ] > 0.0
+    ks0, ksr, gstar = lp[LAW_KS], lp[LAW_KS_PER_R], lp[LAW_GSTAR]
+    for q in range(p1 - p0):
+        p = uint64(p0) + uint64(q)
+        ri = pc[PC_RI, p]
+        rj = pc[PC_RJ, p]
+        lx = g[0, p]
+        ly = g[1, p]
+        lz = g[2, p]
+        d = math.sqrt(lx * lx + ly * ly + lz * lz)
+        nx = lx / d
+        ny = ly / d
+        nz = lz / d
+        rstar = ri * rj / (ri + rj)
+        fne = o[O_FNE, p]
+        c = 1.0 if fne > 0.0 else 0.0
+        delta = max(ri + rj - d, 0.0)
+        ks = 8.0 * gstar * math.sqrt(rstar * delta) if hertz else ks0 + ksr * 2.0 * rstar
+        kr = max(kr_f * ks * rstar * rstar, 1e-300)
+        mx = hs[3, p]
+        my = hs[4, p]
+        mz = hs[5, p]
         mdn = mx * nx + my * ny + mz * nz
-        mx -= mdn * nx
-        my -= mdn * ny
-        mz -= mdn * nz
-        wrx = wjx - wix
-        wry = wjy - wiy
-        wrz = wjz - wiz
+        wrx = g[9, p] - g[6, p]
+        wry = g[10, p] - g[7, p]
+        wrz = g[11, p] - g[8, p]
         wdn = wrx * nx + wry * ny + wrz * nz
-        mx -= kr * (wrx - wdn * nx) * dt
-        my -= kr * (wry - wdn * ny) * dt
-        mz -= kr * (wrz - wdn * nz) * dt
-        mmax = law[LAW_MU_R] * max(fne, 0.0) * rstar
+        mx = mx - mdn * nx - kr * (wrx - wdn * nx) * dt
+        my = my - mdn * ny - kr * (wry - wdn * ny) * dt
+        mz = mz - mdn * nz - kr * (wrz - wdn * nz) * dt
+        mmax = mu_r * fne * rstar
         m2 = mx * mx + my * my + mz * mz
-        if m2 > mmax * mmax:
-            mn = math.sqrt(m2)
-            sc = mmax / mn
-            mx *= sc
-            my *= sc
-            mz *= sc
-            dfric += (mn - mmax) * mmax / kr
-        e_r = 0.5 * (mx * mx + my * my + mz * mz) / kr
-        hist[p, 3] = mx
-        hist[p, 4] = my
-        hist[p, 5] = mz
-        tjx += mx
-        tjy += my
-        tjz += mz
-        tix -= mx
-        tiy -= my
-        tiz -= mz
-
-    out[p, 0] = fn * nx + ftx
-    out[p, 1] = fn * ny + fty
-    out[p, 2] = fn * nz + ftz
-    out[p, 3] = tix
-    out[p, 4] = tiy
-    out[p, 5] = tiz
-    out[p, 6] = tjx
-    out[p, 7] = tjy
-    out[p, 8] = tjz
-    out[p, 9] = e_n + e_t + e_r
-    out[p, 10] = dfric
-    out[p, 11] = dvisc
-    return fne
+        slide = m2 > mmax * mmax
+        mn = math.sqrt(m2)
+        cap = (mmax / mn if slide else 1.0) * c
+        mx *= cap
+        my *= cap
+        mz *= cap
+        o[O_DFRIC, p] += (mn - mmax) * mmax / kr * c if slide else 0.0
+        o[O_EEL, p] += 0.5 * (mx * mx + my * my + mz * mz) / kr
+        hs[3, p] = mx
+        hs[4, p] = my
+        hs[5, p] = mz
+        o[3, p] -= mx
+        o[4, p] -= my
+        o[5, p] -= mz
+        o[6, p] += mx
+        o[7, p] += my
+        o[8, p] += mz

@@ -25,7 +25,7 @@ import numba
 from . import kernels as K
 from .bodies import Particles
 from .cell import validate as _validate_cell, volume as _volume, log_strain, engineering_strain
-from .contact import ContactLaw, LAW_ZETA_N, LAW_ZETA_T
+from .contact import ContactLaw, LAW_ZETA_N, LAW_ZETA_T, O_ROWS
 from .network import ContactNetwork
 from .neighbors import PCOLS, PR, PV, PM, PW, PI, spatial_order
 
@@ -134,7 +134,7 @@ class Simulation:
         pdat[:, PM] = particles.mass
         pdat[:, PW:PW + 3] = particles.angular_velocities
         pdat[:, PI] = particles.inertia
-        cap = max(64, 8 * n)
+        cap = max(64, 6 * n)
         a = dict(
             pdat=pdat,
             inv=np.column_stack([1.0 / particles.mass, 1.0 / particles.inertia]),
@@ -161,18 +161,20 @@ class Simulation:
     # ------------------------------------------------------------------ internals
     @staticmethod
     def _pair_arrays(cap):
-        return dict(pij=np.zeros((cap, 3), np.int32), hist=np.zeros((cap, 6)),
-                    out=np.zeros((cap, 12)), adj=np.zeros(2 * cap, np.int32),
-                    new_ij=np.zeros((cap, 3), np.int32), new_hist=np.zeros((cap, 6)))
+        # per-pair rows are structure-of-arrays (row = quantity, column = pair)
+        return dict(pij=np.zeros((cap, 3), np.int32), pc=np.zeros((3, cap)),
+                    g=np.zeros((12, cap)), hs=np.zeros((6, cap)), o=np.zeros((O_ROWS, cap)),
+                    adj=np.zeros(cap, np.int32), new_ij=np.zeros((cap, 3), np.int32))
 
     def _grow(self, needed):
         a = self._a
-        cap = int(needed * 1.3) + 64
+        cap = int(needed * 1.2) + 64
         new = self._pair_arrays(cap)
         npairs = int(a["acc"][K.A_NPAIRS])
-        for k in ("pij", "hist", "out"):
-            new[k][:npairs] = a[k][:npairs]
-        new["adj"][:2 * npairs] = a["adj"][:2 * npairs]
+        new["pij"][:npairs] = a["pij"][:npairs]
+        for k in ("pc", "g", "hs", "o"):
+            new[k][:, :npairs] = a[k][:, :npairs]
+        new["adj"][:npairs] = a["adj"][:npairs]
         a.update(new)
 
     def _set_servo_params(self):
@@ -289,9 +291,9 @@ class Simulation:
                 nstep = min(chunk, steps - done)
                 before = int(a["acc"][K.A_STEP])
                 code = K.advance(nstep, self.dim, self.dt, self.skin, self.local_damping,
-                                 self.law.to_array(), a["pdat"], a["inv"], a["frc"], a["disp"],
-                                 a["pij"], a["hist"], a["out"], a["adj"], a["pair_off"],
-                                 a["adj_off"], a["new_ij"], a["new_hist"], a["new_off"],
+                                 tuple(self.law.to_array()), a["pdat"], a["inv"], a["frc"], a["disp"],
+                                 a["pij"], a["pc"], a["g"], a["hs"], a["o"], a["adj"],
+                                 a["pair_off"], a["adj_off"], a["new_ij"], a["new_off"],
                                  a["h"], a["hstart"], a["hbuild"], a["lgrad"], a["mode"],
                                  a["target"], a["rate"], sp, a["acc"])
                 ran = int(a["acc"][K.A_STEP]) - before
@@ -480,7 +482,7 @@ class Simulation:
         a = self._a
         npairs = int(a["acc"][K.A_NPAIRS])
         pij = a["pij"][:npairs]
-        out = a["out"][:npairs]
+        out = a["o"][:9, :npairs].T
         h = a["h"]
         pdat = a["pdat"]
         # forces belong to the step's start positions; the branch vectors are taken from

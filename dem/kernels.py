@@ -26,7 +26,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .contact import pair_force, LAW_HERTZ, LAW_KN, LAW_KN_PER_R, LAW_ESTAR
+from .contact import contact_forces, rolling_moments, LAW_MU_R, O_EEL, O_DFRIC, O_DVISC, O_KN, O_SLIP, O_FNE
 from .neighbors import (PR, PV, PM, PW, PI, build_pairs, build_adjacency, image_shifts,
                         inverse3, wrap_positions)
 
@@ -50,12 +50,12 @@ MODE_RATE, MODE_STRESS, MODE_VOLUME = 0, 1, 2
 # stop modes
 STOP_NONE, STOP_NORMAL_STRAIN, STOP_SHEAR_STRAIN, STOP_EQUILIBRIUM = 0, 1, 2, 3
 
-PAIR_CHUNK = 512
+PAIR_CHUNK = 256
 PART_CHUNK = 256
 NACC = 20  # per-chunk partial sums
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _servo(acc, h, h0, lgrad, mode, target, rate, spar, dim, dt):
     """Velocity gradient for the next step from the current stress and the control mode."""
     vol = acc[A_VOL]
@@ -121,7 +121,7 @@ def _servo(acc, h, h0, lgrad, mode, target, rate, spar, dim, dt):
     return tg
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stop_reached(acc, h, h0, mode, tg, spar, dim):
     sm = int(spar[S_STOPMODE])
     if sm == STOP_NONE:
@@ -150,11 +150,10 @@ def _stop_reached(acc, h, h0, mode, tg, spar, dim):
     return acc[A_UNBAL] < spar[S_TOLUNB] and acc[A_NC] > 0
 
 
-@njit(parallel=True, cache=True)
-def advance(nsteps, dim, dt, skin, damp, law,
+@njit(parallel=True, cache=True, error_model="numpy")
+def advance(nsteps, dim, dt, skin, damp, lp,
             pdat, inv, frc, disp,
-            pij, hist, out, adj, pair_off, adj_off,
-            new_ij, new_hist, new_off,
+            pij, pc, g, hs, o, adj, pair_off, adj_off, new_ij, new_off,
             h, h0, hbuild, lgrad, mode, target, rate, spar, acc):
     n = pdat.shape[0]
     table = np.empty((27, 3))
@@ -164,6 +163,7 @@ def advance(nsteps, dim, dt, skin, damp, law,
     for i in range(n):
         rmax = max(rmax, pdat[i, PR])
     lmax = 2.0 * rmax + skin
+    rolling = lp[LAW_MU_R] > 0.0
     nchunk_part = (n + PART_CHUNK - 1) // PART_CHUNK
     cpart = np.zeros((nchunk_part, 8))
     for step in range(nsteps):
@@ -173,8 +173,8 @@ def advance(nsteps, dim, dt, skin, damp, law,
         for a in range(3):
             for b in range(3):
                 s = 0.0
-                for k in range(3):
-                    s += h[a, k] * hb_inv[k, b]
+                for q in range(3):
+                    s += h[a, q] * hb_inv[q, b]
                 if a == b:
                     s -= 1.0
                 fnorm += s * s
@@ -183,17 +183,23 @@ def advance(nsteps, dim, dt, skin, damp, law,
             inverse3(h, hinv)
             wrap_positions(pdat, h, hinv, dim)
             npairs_old = int(acc[A_NPAIRS])
-            cnt = build_pairs(pdat, h, dim, skin, pij, hist, pair_off, new_ij, new_hist, new_off)
+            scratch = g[:6]  # the gather rows are free between steps
+            cnt = build_pairs(pdat, h, dim, skin, pij, hs, pair_off, new_ij, scratch, new_off)
             if cnt > new_ij.shape[0]:
                 # keep the rebuild pending; A_REBUILD carries the capacity needed
                 acc[A_NPAIRS] = npairs_old
                 acc[A_REBUILD] = float(cnt)
                 return 1
             for p in range(cnt):
-                for c in range(3):
-                    pij[p, c] = new_ij[p, c]
-                for c in range(6):
-                    hist[p, c] = new_hist[p, c]
+                for q in range(3):
+                    pij[p, q] = new_ij[p, q]
+                for q in range(6):
+                    hs[q, p] = scratch[q, p]
+                i = pij[p, 0]
+                j = pij[p, 1]
+                pc[0, p] = pdat[i, PR]
+                pc[1, p] = pdat[j, PR]
+                pc[2, p] = pdat[i, PM] * pdat[j, PM] / (pdat[i, PM] + pdat[j, PM])
             for i in range(n + 1):
                 pair_off[i] = new_off[i]
             build_adjacency(pij, cnt, n, adj_off, adj)
@@ -217,12 +223,10 @@ def advance(nsteps, dim, dt, skin, damp, law,
         l00, l01, l02 = lgrad[0, 0], lgrad[0, 1], lgrad[0, 2]
         l10, l11, l12 = lgrad[1, 0], lgrad[1, 1], lgrad[1, 2]
         l20, l21, l22 = lgrad[2, 0], lgrad[2, 1], lgrad[2, 2]
-        hertz = law[LAW_HERTZ] > 0.0
-        mu = law[7]
         for c in prange(nchunk):
             p0 = c * PAIR_CHUNK
             p1 = min(npairs, p0 + PAIR_CHUNK)
-            loc = cacc[c]
+            # gather (scalar), then the branch-free force loop (vectorised)
             for p in range(p0, p1):
                 i = pij[p, 0]
                 j = pij[p, 1]
@@ -230,49 +234,69 @@ def advance(nsteps, dim, dt, skin, damp, law,
                 lx = pdat[j, 0] - pdat[i, 0] + table[k, 0]
                 ly = pdat[j, 1] - pdat[i, 1] + table[k, 1]
                 lz = pdat[j, 2] - pdat[i, 2] + table[k, 2]
-                dvx = pdat[j, PV] - pdat[i, PV] + l00 * lx + l01 * ly + l02 * lz
-                dvy = pdat[j, PV + 1] - pdat[i, PV + 1] + l10 * lx + l11 * ly + l12 * lz
-                dvz = pdat[j, PV + 2] - pdat[i, PV + 2] + l20 * lx + l21 * ly + l22 * lz
-                ri = pdat[i, PR]
-                rj = pdat[j, PR]
-                fne = pair_force(law, dt, lx, ly, lz, ri, rj, pdat[i, PM], pdat[j, PM],
-                                 dvx, dvy, dvz,
-                                 pdat[i, PW], pdat[i, PW + 1], pdat[i, PW + 2],
-                                 pdat[j, PW], pdat[j, PW + 1], pdat[j, PW + 2],
-                                 hist, p, out)
-                if fne == -1.0:
-                    continue
-                fx = out[p, 0]
-                fy = out[p, 1]
-                fz = out[p, 2]
-                loc[0] += fx * lx
-                loc[1] += fx * ly
-                loc[2] += fx * lz
-                loc[3] += fy * lx
-                loc[4] += fy * ly
-                loc[5] += fy * lz
-                loc[6] += fz * lx
-                loc[7] += fz * ly
-                loc[8] += fz * lz
-                loc[9] += out[p, 9]
-                loc[10] += out[p, 10]
-                loc[11] += out[p, 11]
-                loc[12] += 1.0
-                loc[13] += math.sqrt(fx * fx + fy * fy + fz * fz)
-                d = math.sqrt(lx * lx + ly * ly + lz * lz)
-                rs = ri * rj / (ri + rj)
-                if hertz:
-                    kn = 2.0 * law[LAW_ESTAR] * math.sqrt(rs * (ri + rj - d))
-                else:
-                    kn = law[LAW_KN] + law[LAW_KN_PER_R] * 2.0 * rs
-                inv_d2 = 1.0 / (d * d)
-                loc[14] += kn * lx * lx * lx * lx * inv_d2
-                loc[15] += kn * ly * ly * ly * ly * inv_d2
-                loc[16] += kn * lz * lz * lz * lz * inv_d2
-                hs2 = hist[p, 0] ** 2 + hist[p, 1] ** 2 + hist[p, 2] ** 2
-                lim = 0.99 * mu * max(fne, 0.0)
-                if fne > 0.0 and hs2 > 0.0 and hs2 >= lim * lim:
-                    loc[17] += 1.0
+                g[0, p] = lx
+                g[1, p] = ly
+                g[2, p] = lz
+                g[3, p] = pdat[j, PV] - pdat[i, PV] + l00 * lx + l01 * ly + l02 * lz
+                g[4, p] = pdat[j, PV + 1] - pdat[i, PV + 1] + l10 * lx + l11 * ly + l12 * lz
+                g[5, p] = pdat[j, PV + 2] - pdat[i, PV + 2] + l20 * lx + l21 * ly + l22 * lz
+                g[6, p] = pdat[i, PW]
+                g[7, p] = pdat[i, PW + 1]
+                g[8, p] = pdat[i, PW + 2]
+                g[9, p] = pdat[j, PW]
+                g[10, p] = pdat[j, PW + 1]
+                g[11, p] = pdat[j, PW + 2]
+            contact_forces(lp, dt, p0, p1, pc, g, hs, o)
+            if rolling:
+                rolling_moments(lp, dt, p0, p1, pc, g, hs, o)
+            s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
+            eel = dfr = dvi = ncon = sfc = k0 = k1 = k2 = nslip = 0.0
+            for p in range(p0, p1):
+                lx = g[0, p]
+                ly = g[1, p]
+                lz = g[2, p]
+                fx = o[0, p]
+                fy = o[1, p]
+                fz = o[2, p]
+                s0 += fx * lx
+                s1 += fx * ly
+                s2 += fx * lz
+                s3 += fy * lx
+                s4 += fy * ly
+                s5 += fy * lz
+                s6 += fz * lx
+                s7 += fz * ly
+                s8 += fz * lz
+                eel += o[O_EEL, p]
+                dfr += o[O_DFRIC, p]
+                dvi += o[O_DVISC, p]
+                ncon += 1.0 if o[O_EEL, p] > 0.0 else 0.0
+                sfc += o[O_FNE, p]
+                # axial stiffness of the packing: kn n_a^2 l_a^2 = kn l_a^4 / |l|^2
+                kd = o[O_KN, p] / (lx * lx + ly * ly + lz * lz)
+                k0 += kd * (lx * lx) * (lx * lx)
+                k1 += kd * (ly * ly) * (ly * ly)
+                k2 += kd * (lz * lz) * (lz * lz)
+                nslip += o[O_SLIP, p]
+            loc = cacc[c]
+            loc[0] = s0
+            loc[1] = s1
+            loc[2] = s2
+            loc[3] = s3
+            loc[4] = s4
+            loc[5] = s5
+            loc[6] = s6
+            loc[7] = s7
+            loc[8] = s8
+            loc[9] = eel
+            loc[10] = dfr
+            loc[11] = dvi
+            loc[12] = ncon
+            loc[13] = sfc
+            loc[14] = k0
+            loc[15] = k1
+            loc[16] = k2
+            loc[17] = nslip
         tot = np.zeros(NACC)
         for c in range(nchunk):
             for q in range(NACC):
@@ -319,23 +343,21 @@ def advance(nsteps, dim, dt, skin, damp, law,
                 tx = 0.0
                 ty = 0.0
                 tz = 0.0
+                for p in range(pair_off[i], pair_off[i + 1]):
+                    fx -= o[0, p]
+                    fy -= o[1, p]
+                    fz -= o[2, p]
+                    tx += o[3, p]
+                    ty += o[4, p]
+                    tz += o[5, p]
                 for e in range(adj_off[i], adj_off[i + 1]):
-                    q = adj[e]
-                    p = q >> 1
-                    if q & 1:
-                        fx += out[p, 0]
-                        fy += out[p, 1]
-                        fz += out[p, 2]
-                        tx += out[p, 6]
-                        ty += out[p, 7]
-                        tz += out[p, 8]
-                    else:
-                        fx -= out[p, 0]
-                        fy -= out[p, 1]
-                        fz -= out[p, 2]
-                        tx += out[p, 3]
-                        ty += out[p, 4]
-                        tz += out[p, 5]
+                    p = adj[e]
+                    fx += o[0, p]
+                    fy += o[1, p]
+                    fz += o[2, p]
+                    tx += o[6, p]
+                    ty += o[7, p]
+                    tz += o[8, p]
                 frc[i, 0] = fx
                 frc[i, 1] = fy
                 frc[i, 2] = fz
@@ -352,15 +374,10 @@ def advance(nsteps, dim, dt, skin, damp, law,
                 x2 = pdat[i, 2]
                 d2 = 0.0
                 for a in range(3):
+                    # Cundall local damping opposes the velocity with a fraction of |F|
                     f = frc[i, a]
                     v = pdat[i, PV + a]
-                    fd = 0.0
-                    if damp > 0.0:
-                        ve = v + 0.5 * f * im * dt
-                        if ve > 0.0:
-                            fd = -damp * abs(f)
-                        elif ve < 0.0:
-                            fd = damp * abs(f)
+                    fd = -damp * abs(f) * math.copysign(1.0, v + 0.5 * f * im * dt)
                     vn = v + (f + fd) * im * dt
                     ket += 0.5 * m * v * vn
                     dd -= fd * 0.5 * (v + vn) * dt
@@ -369,13 +386,7 @@ def advance(nsteps, dim, dt, skin, damp, law,
                     d2 += disp[i, a] * disp[i, a]
                     t = frc[i, 3 + a]
                     w0 = pdat[i, PW + a]
-                    td = 0.0
-                    if damp > 0.0:
-                        we = w0 + 0.5 * t * ii * dt
-                        if we > 0.0:
-                            td = -damp * abs(t)
-                        elif we < 0.0:
-                            td = damp * abs(t)
+                    td = -damp * abs(t) * math.copysign(1.0, w0 + 0.5 * t * ii * dt)
                     wn = w0 + (t + td) * ii * dt
                     ker += 0.5 * mi * w0 * wn
                     dd -= td * 0.5 * (w0 + wn) * dt

@@ -22,12 +22,12 @@ PX, PR, PV, PM, PW, PI = 0, 3, 4, 7, 8, 11
 PCOLS = 12
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def image_index(kx, ky, kz):
     return (kx + 1) * 9 + (ky + 1) * 3 + (kz + 1)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def image_shifts(h, table):
     """table[k] = H @ (kx, ky, kz) for the 27 integer images."""
     for kx in range(-1, 2):
@@ -38,7 +38,7 @@ def image_shifts(h, table):
                     table[k, a] = h[a, 0] * kx + h[a, 1] * ky + h[a, 2] * kz
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def inverse3(h, out):
     a, b, c = h[0, 0], h[0, 1], h[0, 2]
     d, e, f = h[1, 0], h[1, 1], h[1, 2]
@@ -56,7 +56,7 @@ def inverse3(h, out):
     return det
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def face_thickness(h, axis):
     """Distance between the two cell faces spanned by the other two cell vectors."""
     a1 = (axis + 1) % 3
@@ -68,7 +68,7 @@ def face_thickness(h, axis):
     return vol / math.sqrt(cx * cx + cy * cy + cz * cz)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def wrap_positions(pdat, h, hinv, dim):
     """Map every centre back into the primary cell (fractional coordinates in [0, 1))."""
     n = pdat.shape[0]
@@ -84,28 +84,30 @@ def wrap_positions(pdat, h, hinv, dim):
                 pdat[i, a] -= h[a, 0] * f0 + h[a, 1] * f1 + h[a, 2] * f2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _add_pair(i, j, k, new_ij, new_hist, n, old_ij, old_hist, old_off):
+    # history rows are structure-of-arrays: hist[component, pair]
     if n >= new_ij.shape[0]:
         return n + 1
     new_ij[n, 0] = i
     new_ij[n, 1] = j
     new_ij[n, 2] = k
     for c in range(6):
-        new_hist[n, c] = 0.0
+        new_hist[c, n] = 0.0
     for q in range(old_off[i], old_off[i + 1]):
         if old_ij[q, 1] == j:
             for c in range(6):
-                new_hist[n, c] = old_hist[q, c]
+                new_hist[c, n] = old_hist[c, q]
             break
     return n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def build_pairs(pdat, h, dim, skin, old_ij, old_hist, old_off, new_ij, new_hist, new_off):
     """Rebuild the half pair list (i < j) within r_i + r_j + skin.
 
-    Positions must already be wrapped. Returns the number of pairs found; if that exceeds
+    Positions must already be wrapped. History arrays are (6, capacity). Returns the
+    number of pairs found; if that exceeds
     the capacity of ``new_ij`` nothing past the capacity is written and the caller must
     grow the arrays and build again.
     """
@@ -223,23 +225,22 @@ def build_pairs(pdat, h, dim, skin, old_ij, old_hist, old_off, new_ij, new_hist,
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def build_adjacency(pair_ij, npairs, n, adj_off, adj):
-    """CSR list of the pairs each particle belongs to: entry = 2*pair + (1 if it is j)."""
+    """CSR list of the pairs in which each particle is the second member j.
+
+    (The pairs in which it is i are contiguous already: pair_off[i] .. pair_off[i+1].)
+    """
     for i in range(n + 1):
         adj_off[i] = 0
     for p in range(npairs):
-        adj_off[pair_ij[p, 0] + 1] += 1
         adj_off[pair_ij[p, 1] + 1] += 1
     for i in range(n):
         adj_off[i + 1] += adj_off[i]
     fill = adj_off[:-1].copy()
     for p in range(npairs):
-        i = pair_ij[p, 0]
         j = pair_ij[p, 1]
-        adj[fill[i]] = 2 * p
-        fill[i] += 1
-        adj[fill[j]] = 2 * p + 1
+        adj[fill[j]] = p
         fill[j] += 1
 
 
