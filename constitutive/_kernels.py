@@ -412,10 +412,18 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
                 conv = True
                 break
             det = r[3] * r[6] - r[4] * r[5]
-            if det == 0.0 or not math.isfinite(det):
-                break
-            dx = -(r[6] * R1 - r[4] * R2) / det
-            dw = -(-r[5] * R1 + r[3] * R2) / det
+            if iso and (det == 0.0 or abs(r[4]) + abs(r[6]) == 0.0):
+                # isotropic increment on a surface whose shear Jacobian vanishes at the
+                # tip (S with n > 1/2, first iterate x = 0): q stays 0, Newton on x only
+                if r[3] == 0.0:
+                    break
+                dx = -R1 / r[3]
+                dw = 0.0
+            else:
+                if det == 0.0 or not math.isfinite(det):
+                    break
+                dx = -(r[6] * R1 - r[4] * R2) / det
+                dw = -(-r[5] * R1 + r[3] * R2) / det
             merit0 = R1 * R1 + R2 * R2
             step = 1.0
             accepted = False

@@ -81,6 +81,19 @@ def _stress_vec_for(seg, sig6):
     return sig6 if seg.dim == 3 else sig6[list(_IDX2)]
 
 
+def _solve(J, r):
+    """Newton step; minimum-norm least squares when J is (nearly) singular; None if the
+    result is not finite."""
+    try:
+        if np.linalg.cond(J) < 1e12:
+            x = np.linalg.solve(J, r)
+        else:
+            x = np.linalg.lstsq(J, r, rcond=1e-12)[0]
+    except np.linalg.LinAlgError:
+        return None
+    return x if np.all(np.isfinite(x)) else None
+
+
 class _Runner:
     def __init__(self, model, integrator, rtol, maxit, max_dstrain):
         self.props = model.props
@@ -101,12 +114,10 @@ class _Runner:
                              "soil", check=False)
             D = r.ddsdde[0]
         # predictor with the last tangent
-        J = A @ D + B
-        rhs = c - A @ sig
-        try:
-            d = np.linalg.solve(J, rhs)
-        except np.linalg.LinAlgError:
+        d = _solve(A @ D + B, c - A @ sig)
+        if d is None:
             d = np.where(strain_rows, c, 0.0)
+        singular = False
         for it in range(1, self.maxit + 1):
             if not np.all(np.isfinite(d)) or np.max(np.abs(d)) > self.max_dstrain:
                 raise _Fail(K.UNBOUNDED_STRAIN, "unbounded strain: the strain increment "
@@ -125,16 +136,15 @@ class _Runner:
                 self.D = D
                 return s_new, r.statev[0], d, it
             J = A @ D + B
-            try:
-                dd = np.linalg.solve(J, res)
-            except np.linalg.LinAlgError:
-                raise _Fail(K.UNBOUNDED_STRAIN, "unbounded strain: singular control "
-                            "Jacobian (zero stiffness in a stress-controlled direction)")
-            if not np.all(np.isfinite(dd)) or np.linalg.cond(J) > 1e14:
+            singular = np.linalg.cond(J) > 1e12
+            # a singular J (zero stiffness in a controlled direction: the critical state,
+            # or the isotropic tip of an S-surface with n > 1/2) -> minimum-norm step
+            dd = _solve(J, res)
+            if dd is None:
                 raise _Fail(K.UNBOUNDED_STRAIN, "unbounded strain: singular control "
                             "Jacobian (zero stiffness in a stress-controlled direction)")
             d = d - dd
-        raise _Fail(K.UNBOUNDED_STRAIN if np.max(np.abs(d)) > 0.1 * self.max_dstrain
+        raise _Fail(K.UNBOUNDED_STRAIN if singular or np.max(np.abs(d)) > 0.1 * self.max_dstrain
                     else K.NO_CONVERGENCE,
                     f"driver Newton did not converge in {self.maxit} iterations")
 

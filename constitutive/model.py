@@ -311,7 +311,7 @@ def _check_inputs(stress, statev, dstrain):
         if not np.all(np.isfinite(a)):
             bad = np.argwhere(~np.isfinite(a))
             raise ValueError(f"{name} contains NaN or inf (allowed: finite values) at "
-                             f"index {tuple(bad[0])}")
+                             f"index {tuple(int(i) for i in bad[0])}")
     if np.any(statev[..., K.S_PX] <= 0):
         raise ValueError("statev p_x (index 0) must be > 0 Pa (allowed range (0, inf))")
 

@@ -1,0 +1,101 @@
+"""Material-point driver: mixed control, quadratic Newton convergence, unbounded strain."""
+import numpy as np
+import pytest
+
+from constitutive import _kernels as K
+from constitutive import paths as P
+from constitutive.driver import run_path
+from constitutive.model import MCC, SSurface
+from conftest import make
+
+
+def _drained_stress_controlled(model, n_steps=40):
+    sig, sv = model.initial_state(p0=100e3, e0=0.8)
+    seg = P.Segment(3, strain_rate={"12": 0, "13": 0, "23": 0},
+                    stress={"11": 100e3, "22": 100e3, "33": 200e3},
+                    end=P.EndCondition("s33", 200e3))
+    return run_path(model, P.Path((seg,)), sig, sv, n_steps=n_steps)
+
+
+def test_quadratic_convergence_with_consistent_tangent():
+    # stress-controlled drained triaxial: every normal strain is an unknown
+    m = make(MCC(1.2))
+    r_imp = _drained_stress_controlled(m)
+    assert r_imp.status == 0
+    it = r_imp.iterations[1:]
+    # consistent tangent -> quadratic convergence: from the previous increment's tangent
+    # as predictor, <= 4 iterations reach 1e-10 relative (linear convergence would need
+    # ~10-20 at the observed contraction rates)
+    assert it.max() <= 4, it
+    # the explicit integrator returns the continuum tangent: same path, more iterations
+    r_exp = run_path(m, P.Path((P.Segment(3, strain_rate={"12": 0, "13": 0, "23": 0},
+                                          stress={"11": 100e3, "22": 100e3, "33": 200e3},
+                                          end=P.EndCondition("s33", 200e3)),)),
+                     *m.initial_state(p0=100e3, e0=0.8), integrator="explicit", n_steps=40)
+    assert r_exp.status == 0
+    assert r_exp.iterations[1:].sum() > it.sum()
+    # both integrate the same model: the end states agree to the integration error
+    assert r_exp.strain[-1, 2, 2] == pytest.approx(r_imp.strain[-1, 2, 2], rel=2e-2)
+
+
+def test_stress_control_to_critical_state_reports_unbounded_strain():
+    m = make(MCC(1.2))
+    sig, sv = m.initial_state(p0=100e3, e0=0.8)
+    # q = 300 kPa at sigma_3 = 100 kPa means eta = 1.5 > M: unreachable
+    seg = P.Segment(3, strain_rate={"12": 0, "13": 0, "23": 0},
+                    stress={"11": 100e3, "22": 100e3, "33": 400e3},
+                    end=P.EndCondition("s33", 400e3))
+    r = run_path(m, P.Path((seg,)), sig, sv, n_steps=100)
+    assert r.status == K.UNBOUNDED_STRAIN
+    assert "unbounded strain" in r.message
+    assert np.all(np.isfinite(r.stress)) and np.all(np.isfinite(r.strain))
+    assert r.eta[-1] < 1.2 and r.eta[-1] > 1.1     # stopped just below M
+
+
+def test_mixed_control_paths_keep_their_constraints():
+    m = make(SSurface(k=1.31, n=0.7, M_c=1.092, M_e=0.837))
+    sig, sv = m.initial_state(p0=100e3, e0=0.8)
+    # load - unload - reload chain with constant p shearing in between
+    # (isotropic loading of the n = 0.7 surface: zero tangent shear stiffness at the tip,
+    # the driver must cope with the singular Jacobian by symmetry)
+    path = P.isotropic(200e3) + P.isotropic(150e3) + P.constant_p(150e3, strain=0.05)
+    r = run_path(m, path, sig, sv, n_steps=40)
+    assert r.status == 0
+    last = r.segment == 2
+    assert np.allclose(r.p[last], 150e3, rtol=1e-9)
+    S = r.stress[last]
+    assert np.allclose(S[:, 0, 0], S[:, 1, 1], rtol=1e-9)
+    # unloading from 200 to 150 kPa is elastic: p_x unchanged
+    seg1 = r.segment == 1
+    assert np.all(r.statev[seg1, K.S_PX] == r.statev[seg1, K.S_PX][0])
+    # constant volume and simple shear
+    r = run_path(m, P.constant_volume(strain=0.05), sig, sv, n_steps=20)
+    assert np.max(np.abs(r.ev)) < 1e-12
+    r = run_path(m, P.simple_shear(100e3, gamma=0.05), sig, sv, n_steps=20)
+    assert r.status == 0
+    assert np.allclose(r.stress[1:, 2, 2], 100e3, rtol=1e-9)
+    assert np.allclose(r.strain[:, 0, 0], 0) and np.allclose(r.strain[:, 1, 1], 0)
+    assert r.strain[-1, 0, 2] * 2 == pytest.approx(0.05)
+
+
+def test_2d_paths_run_in_plane_strain():
+    m = make(MCC(1.2))
+    sig, sv = m.initial_state(p0=50e3, e0=0.8)
+    for path in (P.biaxial_drained(50e3, strain=0.02), P.constant_p_2d(50e3, strain=0.02),
+                 P.k0_2d(strain=0.01), P.constant_volume_2d(strain=0.02)):
+        r = run_path(m, path, sig, sv, n_steps=20)
+        assert r.status == 0, path[0].name
+        assert np.allclose(r.strain[:, 2, 2], 0.0)
+    r = run_path(m, P.constant_p_2d(50e3, strain=0.02), sig, sv, n_steps=20)
+    assert np.allclose(r.p, 50e3, rtol=1e-9)    # 2D p = (s11 + s22)/2
+
+
+def test_driver_end_condition_on_stress_is_hit():
+    m = make(MCC(1.2))
+    sig, sv = m.initial_state(p0=100e3, e0=0.8)
+    seg = P.Segment(3, strain_rate={"33": 1e-3, "12": 0, "13": 0, "23": 0},
+                    stress={"11": 100e3, "22": 100e3}, end=P.EndCondition("q", 80e3))
+    r = run_path(m, P.Path((seg,)), sig, sv, dstrain=2e-3)
+    assert r.status == 0
+    assert r.q[-1] == pytest.approx(80e3, rel=1e-8)
+    assert np.all(r.q[:-1] < 80e3)
