@@ -21,9 +21,10 @@ from the b axis (the vertical: y in 2D, z in 3D) and positive when rotating towa
 * angle(φ)           fabric major principal direction, same convention.
 
 Both σ and ε̇ must use the same sign convention (compression positive) for α − β to be
-meaningful; ``ContactNetwork.strain`` and ``.stress`` do. In simple shear with the top
-moving towards +x the shear components are negative in this convention and α, β tend
-to −45°; the magnitudes are those of seed 003 (0 → 45°).
+meaningful; ``ContactNetwork.strain`` and ``.stress`` do. The signs of α and β follow
+the sign of the compression-positive shear components: a positive ``dem.engine`` shear
+rate (``{"12": +γ̇}``) takes both from 0 towards +45°, the opposite sense towards −45°;
+seed 003 quotes magnitudes (0 → 45°).
 
 Time series
 -----------
