@@ -1,0 +1,100 @@
+"""Throughput of the constitutive kernels: updates per second for a batch of 100,000
+plastic points (tangent included), per integrator and model, on 1 and 2 threads.
+
+    python benchmarks/constitutive_speed.py [--json] [--n 100000] [--repeat 5]
+
+The timed call is the kernel batch with preallocated outputs (what an FE code would
+call); ``update_batch`` (the Python API with checks and copies) is reported separately.
+"""
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+import numba  # noqa: E402
+
+from constitutive import _kernels as K  # noqa: E402
+from constitutive.model import (CriticalStateModel, HypoElastic, Hardening, MCC, OCC,  # noqa: E402
+                                SSurface, update_batch)
+
+
+def models():
+    el = HypoElastic(kappa=0.05, nu=0.25)
+    return {
+        "mcc": CriticalStateModel(el, MCC(1.2), Hardening(0.2)),
+        "s": CriticalStateModel(el, SSurface(k=1.31, n=0.7), Hardening(0.2)),
+        "s_lode": CriticalStateModel(el, SSurface(k=1.31, n=0.7, M_c=1.092, M_e=0.837),
+                                     Hardening(0.2)),
+        "occ": CriticalStateModel(el, OCC(1.2), Hardening(0.2)),
+    }
+
+
+def batch(m, n, rng):
+    sig0, sv0 = m.initial_state(p0=100e3, e0=0.8, q0=50e3)
+    sig = np.tile(sig0, (n, 1))
+    sv = np.tile(sv0, (n, 1))
+    de = rng.normal(size=(n, 6)) * 2e-4
+    de[:, 2] += 1e-3          # compressive axial loading: all points plastic
+    return sig, sv, de
+
+
+def timeit(fn, repeat):
+    fn()
+    best = np.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--n", type=int, default=100_000)
+    ap.add_argument("--repeat", type=int, default=5)
+    a = ap.parse_args(argv)
+    rng = np.random.default_rng(0)
+    out = {"n_points": a.n, "updates_per_s": {}, "plastic_fraction": {},
+           "mean_iterations": {}}
+    nthreads = [1, 2] if numba.config.NUMBA_NUM_THREADS >= 2 else [1]
+    for name, m in models().items():
+        sig, sv, de = batch(m, a.n, rng)
+        pr = m.props
+        so = np.empty_like(sig)
+        svo = np.empty_like(sv)
+        D = np.empty((a.n, 6, 6))
+        st = np.empty(a.n, np.int64)
+        for integ, kern in (("implicit", K.implicit_batch), ("explicit", K.explicit_batch)):
+            n = a.n if integ == "implicit" else a.n // 10
+            for th in nthreads:
+                numba.set_num_threads(th)
+                t = timeit(lambda: kern(sig[:n], sv[:n], de[:n], pr, so[:n], svo[:n],
+                                        D[:n], st[:n]), a.repeat)
+                out["updates_per_s"][f"{integ}_{name}_{th}t"] = round(n / t)
+            assert np.all(st[:n] == 0)
+            out["plastic_fraction"][f"{integ}_{name}"] = float(svo[:n, 6].mean())
+            out["mean_iterations"][f"{integ}_{name}"] = float(np.abs(svo[:n, 5]).mean())
+        numba.set_num_threads(1)
+        t = timeit(lambda: update_batch(sig, sv, de, m, convention="soil"), a.repeat)
+        out["updates_per_s"][f"update_batch_implicit_{name}_1t"] = round(a.n / t)
+    numba.set_num_threads(max(nthreads))
+    ups = out["updates_per_s"]
+    out["target_implicit_per_core"] = 3e6
+    out["speedup_2t_implicit_mcc"] = (round(ups["implicit_mcc_2t"] / ups["implicit_mcc_1t"], 2)
+                                      if "implicit_mcc_2t" in ups else None)
+    if a.json:
+        print(json.dumps(out))
+    else:
+        for k, v in ups.items():
+            print(f"{k:40s} {v:12,d} /s")
+        print(json.dumps({k: v for k, v in out.items() if k != "updates_per_s"}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
