@@ -128,3 +128,10 @@ def test_bad_named_paths_raise():
         P.Segment(2, strain_rate={"11": 0, "22": 0, "13": 0}, end=P.EndCondition("time", 1))
     with pytest.raises(ValueError, match="same dim"):
         P.isotropic(1e5) + P.isotropic_2d(1e5)
+
+
+def test_paths_import_is_pure_python():
+    import subprocess, sys
+    code = ("import sys, constitutive.paths; "
+            "assert 'numba' not in sys.modules and 'dem' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
