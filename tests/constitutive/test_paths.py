@@ -134,4 +134,6 @@ def test_paths_import_is_pure_python():
     import subprocess, sys
     code = ("import sys, constitutive.paths; "
             "assert 'numba' not in sys.modules and 'dem' not in sys.modules")
-    subprocess.run([sys.executable, "-c", code], check=True)
+    import pathlib
+    root = pathlib.Path(__file__).resolve().parents[2]
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=root)
