@@ -245,6 +245,7 @@ G_L, G_DV, G_WI, G_WJ = 0, 3, 6, 9                      # gathered each step, 3 
 O_F, O_TI, O_TJ = 0, 3, 6                               # force on j, torques on i and j
 O_EEL, O_DFRIC, O_DVISC, O_KN, O_SLIP, O_FNE = 9, 10, 11, 12, 13, 14
 O_ROWS = 15
+HIST_ROWS = 9                                           # shear force, rolling moment, viscous force
 
 
 @njit(cache=True, error_model="numpy")
@@ -254,7 +255,8 @@ def contact_forces(lp, dt, p0, p1, pc, g, hs, o):
     lp: the packed law as a tuple (``tuple(law.to_array())``); pc: pair constants (r_i, r_j,
     m* = m_i m_j/(m_i + m_j)); g: gathered per-step data — branch vector l = x_j − x_i (m),
     relative velocity v_j − v_i including the affine part L·l (m/s), angular velocities of
-    i and j (rad/s); hs: history (shear force on j, rolling moment on j), updated in place;
+    i and j (rad/s); hs: history (shear force on j, rolling moment on j, viscous force on j
+    of the previous step), updated in place;
     o: outputs (rows ``O_*``): force on j, torques on i and j, stored elastic energy,
     frictional and viscous dissipation of this step, normal tangent stiffness, sliding flag,
     elastic normal force. Pairs not in contact get all outputs and history zero.
@@ -308,7 +310,6 @@ def contact_forces(lp, dt, p0, p1, pc, g, hs, o):
         mstar = pc[PC_MSTAR, p]
         cn = 2.0 * zeta_n * math.sqrt(mstar * kn)
         fn = fne - cn * vn
-        dvisc = cn * vn * vn * dt
 
         # carry the stored shear force into the current tangent plane keeping its
         # magnitude, spin it with the pair about the normal, then add the increment
@@ -326,29 +327,43 @@ def contact_forces(lp, dt, p0, p1, pc, g, hs, o):
         cx = ny * fsz - nz * fsy
         cy = nz * fsx - nx * fsz
         cz = nx * fsy - ny * fsx
-        fsx = sc * (fsx + tw * cx) - ks * vtx * dt
-        fsy = sc * (fsy + tw * cy) - ks * vty * dt
-        fsz = sc * (fsz + tw * cz) - ks * vtz * dt
+        f0x = sc * (fsx + tw * cx)
+        f0y = sc * (fsy + tw * cy)
+        f0z = sc * (fsz + tw * cz)
+        tx = f0x - ks * vtx * dt
+        ty = f0y - ks * vty * dt
+        tz = f0z - ks * vtz * dt
         # Coulomb cap on the elastic normal force; a sliding contact has no shear dashpot
         fmax = mu * fne
-        fs2 = fsx * fsx + fsy * fsy + fsz * fsz
+        fs2 = tx * tx + ty * ty + tz * tz
         slide = fs2 > fmax * fmax
-        fsn = math.sqrt(fs2)
-        cap = fmax / fsn if slide else 1.0
-        fsx *= cap * c
-        fsy *= cap * c
-        fsz *= cap * c
-        inv_ks = 1.0 / ks
-        dfric = (fsn - fmax) * fmax * inv_ks if slide else 0.0
+        cap = fmax / math.sqrt(fs2) if slide else 1.0
+        fsx = tx * cap * c
+        fsy = ty * cap * c
+        fsz = tz * cap * c
+        inv_ks = 1.0 / max(ks, 1e-300)
+        # slip dissipation, exact for the incremental spring over the step:
+        # (trial − final)·(old + final) / (2 ks)
+        dfric = ((tx - fsx) * (f0x + fsx) + (ty - fsy) * (f0y + fsy)
+                 + (tz - fsz) * (f0z + fsz)) * 0.5 * inv_ks
         ct = 0.0 if slide else 2.0 * zeta_t * math.sqrt(mstar * ks)
         e_t = 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) * inv_ks
         hs[0, p] = fsx
         hs[1, p] = fsy
         hs[2, p] = fsz
+        # viscous force on j; its dissipation over the step is the trapezoidal rule with
+        # the previous step's viscous force, consistent with the leapfrog energy
+        fvx = (-cn * vn * nx - ct * vtx) * c
+        fvy = (-cn * vn * ny - ct * vty) * c
+        fvz = (-cn * vn * nz - ct * vtz) * c
+        dvisc = -0.5 * dt * ((hs[6, p] + fvx) * vx + (hs[7, p] + fvy) * vy
+                             + (hs[8, p] + fvz) * vz)
+        hs[6, p] = fvx
+        hs[7, p] = fvy
+        hs[8, p] = fvz
         ftx = fsx - ct * vtx * c
         fty = fsy - ct * vty * c
         ftz = fsz - ct * vtz * c
-        dvisc += ct * (vtx * vtx + vty * vty + vtz * vtz) * dt
         # torques of the tangential force: on i (a_i n) x (-F), on j (-a_j n) x F
         qx = ny * ftz - nz * fty
         qy = nz * ftx - nx * ftz
@@ -365,7 +380,7 @@ def contact_forces(lp, dt, p0, p1, pc, g, hs, o):
         o[8, p] = -aj * qz
         o[9, p] = (e_n + e_t) * c
         o[10, p] = dfric * c
-        o[11, p] = dvisc * c
+        o[11, p] = dvisc
         o[12, p] = kn * c
         o[13, p] = c if (slide and fne > 0.0 and mu > 0.0) else 0.0
         o[14, p] = fne * c
@@ -402,18 +417,21 @@ def rolling_moments(lp, dt, p0, p1, pc, g, hs, o):
         wry = g[10, p] - g[7, p]
         wrz = g[11, p] - g[8, p]
         wdn = wrx * nx + wry * ny + wrz * nz
-        mx = mx - mdn * nx - kr * (wrx - wdn * nx) * dt
-        my = my - mdn * ny - kr * (wry - wdn * ny) * dt
-        mz = mz - mdn * nz - kr * (wrz - wdn * nz) * dt
+        m0x = mx - mdn * nx
+        m0y = my - mdn * ny
+        m0z = mz - mdn * nz
+        tx = m0x - kr * (wrx - wdn * nx) * dt
+        ty = m0y - kr * (wry - wdn * ny) * dt
+        tz = m0z - kr * (wrz - wdn * nz) * dt
         mmax = mu_r * fne * rstar
-        m2 = mx * mx + my * my + mz * mz
+        m2 = tx * tx + ty * ty + tz * tz
         slide = m2 > mmax * mmax
-        mn = math.sqrt(m2)
-        cap = (mmax / mn if slide else 1.0) * c
-        mx *= cap
-        my *= cap
-        mz *= cap
-        o[O_DFRIC, p] += (mn - mmax) * mmax / kr * c if slide else 0.0
+        cap = (mmax / math.sqrt(m2) if slide else 1.0) * c
+        mx = tx * cap
+        my = ty * cap
+        mz = tz * cap
+        o[O_DFRIC, p] += ((tx - mx) * (m0x + mx) + (ty - my) * (m0y + my)
+                          + (tz - mz) * (m0z + mz)) * 0.5 / kr
         o[O_EEL, p] += 0.5 * (mx * mx + my * my + mz * mz) / kr
         hs[3, p] = mx
         hs[4, p] = my

@@ -25,12 +25,14 @@ import numba
 from . import kernels as K
 from .bodies import Particles
 from .cell import validate as _validate_cell, volume as _volume, log_strain, engineering_strain
-from .contact import ContactLaw, LAW_ZETA_N, LAW_ZETA_T, O_ROWS
+from .contact import ContactLaw, LAW_ZETA_N, LAW_ZETA_T, O_ROWS, HIST_ROWS
 from .network import ContactNetwork
 from .neighbors import PCOLS, PR, PV, PM, PW, PI, spatial_order
 
 COMPONENTS = {"11": (0, 0), "22": (1, 1), "33": (2, 2), "12": (0, 1), "13": (0, 2), "23": (1, 2)}
 COMPONENTS_2D = ("11", "22", "12")
+# below this many particles a step is too short to share between threads
+PARALLEL_MIN_PARTICLES = 1000
 
 
 @dataclass(frozen=True)
@@ -163,7 +165,7 @@ class Simulation:
     def _pair_arrays(cap):
         # per-pair rows are structure-of-arrays (row = quantity, column = pair)
         return dict(pij=np.zeros((cap, 3), np.int32), pc=np.zeros((3, cap)),
-                    g=np.zeros((12, cap)), hs=np.zeros((6, cap)), o=np.zeros((O_ROWS, cap)),
+                    g=np.zeros((12, cap)), hs=np.zeros((HIST_ROWS, cap)), o=np.zeros((O_ROWS, cap)),
                     adj=np.zeros(cap, np.int32), new_ij=np.zeros((cap, 3), np.int32))
 
     def _grow(self, needed):
@@ -285,12 +287,15 @@ class Simulation:
                 bar = None
         done = 0
         status = "done"
+        nthreads = self.threads or numba.get_num_threads()
+        kernel = K.advance_parallel if (nthreads > 1 and self.n >= PARALLEL_MIN_PARTICLES) \
+            else K.advance_serial
         t0 = _time.perf_counter()
         try:
             while done < steps:
                 nstep = min(chunk, steps - done)
                 before = int(a["acc"][K.A_STEP])
-                code = K.advance(nstep, self.dim, self.dt, self.skin, self.local_damping,
+                code = kernel(nstep, self.dim, self.dt, self.skin, self.local_damping,
                                  tuple(self.law.to_array()), a["pdat"], a["inv"], a["frc"], a["disp"],
                                  a["pij"], a["pc"], a["g"], a["hs"], a["o"], a["adj"],
                                  a["pair_off"], a["adj_off"], a["new_ij"], a["new_off"],

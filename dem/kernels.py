@@ -150,8 +150,7 @@ def _stop_reached(acc, h, h0, mode, tg, spar, dim):
     return acc[A_UNBAL] < spar[S_TOLUNB] and acc[A_NC] > 0
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
-def advance(nsteps, dim, dt, skin, damp, lp,
+def _advance(nsteps, dim, dt, skin, damp, lp,
             pdat, inv, frc, disp,
             pij, pc, g, hs, o, adj, pair_off, adj_off, new_ij, new_off,
             h, h0, hbuild, lgrad, mode, target, rate, spar, acc):
@@ -183,7 +182,7 @@ def advance(nsteps, dim, dt, skin, damp, lp,
             inverse3(h, hinv)
             wrap_positions(pdat, h, hinv, dim)
             npairs_old = int(acc[A_NPAIRS])
-            scratch = g[:6]  # the gather rows are free between steps
+            scratch = g[:hs.shape[0]]  # the gather rows are free between steps
             cnt = build_pairs(pdat, h, dim, skin, pij, hs, pair_off, new_ij, scratch, new_off)
             if cnt > new_ij.shape[0]:
                 # keep the rebuild pending; A_REBUILD carries the capacity needed
@@ -193,7 +192,7 @@ def advance(nsteps, dim, dt, skin, damp, lp,
             for p in range(cnt):
                 for q in range(3):
                     pij[p, q] = new_ij[p, q]
-                for q in range(6):
+                for q in range(hs.shape[0]):
                     hs[q, p] = scratch[q, p]
                 i = pij[p, 0]
                 j = pij[p, 1]
@@ -445,3 +444,9 @@ def advance(nsteps, dim, dt, skin, damp, lp,
         if _stop_reached(acc, h, h0, mode, tg, spar, dim):
             return 2
     return 0
+
+
+# One source, two compilations: the serial one avoids waking threads for small systems
+# or single-thread runs; both give bit-identical results (the chunking is the same).
+advance_parallel = njit(parallel=True, cache=True, error_model="numpy")(_advance)
+advance_serial = njit(parallel=False, cache=True, error_model="numpy")(_advance)

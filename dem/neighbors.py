@@ -92,11 +92,11 @@ def _add_pair(i, j, k, new_ij, new_hist, n, old_ij, old_hist, old_off):
     new_ij[n, 0] = i
     new_ij[n, 1] = j
     new_ij[n, 2] = k
-    for c in range(6):
+    for c in range(new_hist.shape[0]):
         new_hist[c, n] = 0.0
     for q in range(old_off[i], old_off[i + 1]):
         if old_ij[q, 1] == j:
-            for c in range(6):
+            for c in range(new_hist.shape[0]):
                 new_hist[c, n] = old_hist[c, q]
             break
     return n + 1

@@ -1,0 +1,32 @@
+import numpy as np
+import pytest
+
+from dem import ContactLaw, LinearNormal, CoulombTangential, Simulation, ServoSettings
+from dem.generate import random_packing
+
+
+def compacted(n, dim, seed=3, p0=100e3, mu=0.0, damping=0.2):
+    """A small packing compacted isotropically to p0 with the 'peri-triax' contact law."""
+    parts, cell = random_packing(n, dim=dim, seed=seed)
+    law = ContactLaw(LinearNormal(kn=1e5), CoulombTangential(mu=mu, ks=0.75e5))
+    sim = Simulation(parts, cell, law, local_damping=damping, safety=0.25,
+                     servo=ServoSettings(gain=0.05, max_rate=2.0))
+    status = sim.compact(p0, tol_stress=0.01, tol_unbalanced=0.02, max_steps=200_000)
+    assert status == "stopped"
+    return sim
+
+
+@pytest.fixture(scope="session")
+def packing3d(tmp_path_factory):
+    sim = compacted(250, 3)
+    path = tmp_path_factory.mktemp("pack") / "p3.npz"
+    sim.save_checkpoint(path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def packing2d(tmp_path_factory):
+    sim = compacted(300, 2)
+    path = tmp_path_factory.mktemp("pack") / "p2.npz"
+    sim.save_checkpoint(path)
+    return path
