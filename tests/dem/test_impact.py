@@ -12,11 +12,13 @@ R = 1e-3
 RHO = 2650.0
 
 
-def _pair(dim, law, v_rel, safety, omega=None, gap=1e-6, offset=0.0):
-    """Two equal bodies approaching along x with relative velocity v_rel = (vn, vt)."""
+def _pair(dim, law, v_rel, safety, gap=1e-6):
+    """Two equal bodies approaching along x with relative velocity v_rel = (vn, vt), offset
+    along y so that their centres line up along x at the moment of contact."""
     c = np.array([0.05, 0.05, 0.05 if dim == 3 else 0.0])
-    x = np.array([c - [R + gap / 2, offset, 0], c + [R + gap / 2, offset, 0]])
     vn, vt = v_rel
+    dy = 0.5 * vt * gap / vn
+    x = np.array([c - [R + gap / 2, dy, 0], c + [R + gap / 2, dy, 0]])
     v = np.array([[vn / 2, vt / 2, 0.0], [-vn / 2, -vt / 2, 0.0]])
     parts = Particles.create(dim, x, [R, R], RHO, velocities=v)
     cell = box([0.1] * dim, dim)
