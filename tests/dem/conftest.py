@@ -6,9 +6,11 @@ from dem.generate import random_packing
 
 
 def compacted(n, dim, seed=3, p0=100e3, mu=0.0, damping=0.2):
-    """A small packing compacted isotropically to p0 with the 'peri-triax' contact law."""
+    """A small packing compacted isotropically to p0 with the 'peri-triax' contact law
+    (3D: kn = 1e5 N/m; 2D disks of unit thickness: kn = 1e8 N/m per metre, ks/kn = 0.75)."""
     parts, cell = random_packing(n, dim=dim, seed=seed)
-    law = ContactLaw(LinearNormal(kn=1e5), CoulombTangential(mu=mu, ks=0.75e5))
+    kn = 1e5 if dim == 3 else 1e8
+    law = ContactLaw(LinearNormal(kn=kn), CoulombTangential(mu=mu, ks=0.75 * kn))
     sim = Simulation(parts, cell, law, local_damping=damping, safety=0.25,
                      servo=ServoSettings(gain=0.05, max_rate=2.0))
     status = sim.compact(p0, tol_stress=0.01, tol_unbalanced=0.02, max_steps=200_000)

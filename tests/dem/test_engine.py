@@ -1,0 +1,212 @@
+"""Engine-level checks: conservation, periodicity, energy audit, determinism, restarts."""
+import math
+
+import numpy as np
+import pytest
+
+import dem.engine as engine
+from dem import (Particles, Simulation, box, ContactLaw, LinearNormal, CoulombTangential,
+                 RollingResistance, ServoSettings)
+from dem.generate import random_packing
+
+
+def _gas(dim, n=60, seed=0):
+    parts, cell = random_packing(n, (0.8e-3, 1.2e-3), dim=dim, seed=seed,
+                                 packing_fraction=0.25 if dim == 3 else 0.4)
+    rng = np.random.default_rng(seed)
+    v = rng.normal(0, 1.0, (n, 3))
+    w = rng.normal(0, 300.0, (n, 3))
+    if dim == 2:
+        v[:, 2] = 0
+        w[:, :2] = 0
+    parts = Particles.create(dim, parts.positions, parts.radius, 2650.0, velocities=v,
+                             angular_velocities=w)
+    law = ContactLaw(LinearNormal(kn=1e5 if dim == 3 else 1e8), CoulombTangential(mu=0.0))
+    # the O((ω dt)²) energy error of contact onset/release inside a step is ~1e-4 of the
+    # impact energy at safety 0.01, so the whole gas stays well within 1e-4
+    return Simulation(parts, cell, law, safety=0.01)
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+def test_frictionless_gas_conserves_energy_and_momentum(dim):
+    sim = _gas(dim)
+    m = sim.particles.mass
+    p0 = (m[:, None] * sim.velocities).sum(0)
+    scale = (m[:, None] * np.abs(sim.velocities)).sum()
+    e0 = sim.energy()
+    sim.run(1)
+    e1 = sim.energy()["total"]
+    collisions = 0
+    for _ in range(100):
+        sim.run(100)
+        collisions += sim._a["acc"][engine.K.A_NC] > 0
+    assert collisions > 20
+    e = sim.energy()
+    assert sim._a["acc"][engine.K.A_NREB] > 1  # particles moved through the list
+    assert abs(e["total"] - e1) / e1 < 1e-4
+    assert e["friction"] == 0 and e["local_damping"] == 0 and e["boundary_work"] == 0
+    p = (m[:, None] * sim.velocities).sum(0)
+    assert np.all(np.abs(p - p0) < 1e-13 * scale)
+
+
+def _pair_sim(cell, xa, xb, vrel=(-0.02, 0.03, -0.01)):
+    r = 1e-3
+    v = np.array([np.zeros(3), np.asarray(vrel)])
+    parts = Particles.create(3, np.array([xa, xb]), [r, r], 2650.0, velocities=v)
+    law = ContactLaw(LinearNormal(kn=1e5), CoulombTangential(mu=0.3),
+                     RollingResistance(mu_r=0.05))
+    return Simulation(parts, cell, law, safety=0.1, sort=False)
+
+
+@pytest.mark.parametrize("shear", [0.0, 0.35])
+def test_pair_across_periodic_boundary_feels_the_same_force(shear):
+    L = 10e-3
+    h = np.diag([L, L, L])
+    h[0, 1] = shear * L  # second cell vector leans over: a sheared cell
+    l = np.array([1.2e-3, 1.35e-3, 0.75e-3])  # overlapping pair, |l| ≈ 1.96 mm
+    inside = _pair_sim(h, [5e-3, 4e-3, 5e-3], np.array([5e-3, 4e-3, 5e-3]) + l)
+    # same pair straddling the y face (and so, in the sheared cell, shifted in x too)
+    xa = np.array([3e-3 + shear * L * 0.99, 0.99 * L, 5e-3])
+    xb = xa + l - h[:, 1]
+    across = _pair_sim(h, xa, xb)
+    touching = 0
+    for _ in range(60):
+        inside.run(1)
+        across.run(1)
+        fa, fb = inside._a["frc"], across._a["frc"]
+        touching += np.abs(fa).max() > 0
+        np.testing.assert_allclose(fb, fa, rtol=1e-9, atol=1e-9 * np.abs(fa).max())
+        np.testing.assert_allclose(across.stress, inside.stress, rtol=1e-9, atol=1e-9)
+    assert touching > 10
+
+
+def _shear_energy_run(sim, steps, dim, rolling=False):
+    sim.set_friction(0.5)
+    if rolling:
+        from dataclasses import replace
+        sim.law = replace(sim.law, rolling=RollingResistance(mu_r=0.1))
+    lateral = {"22": 100e3, "33": 100e3} if dim == 3 else {"22": 100e3}
+    sim.mark_reference()
+    sim.control(strain_rate={"11": 3.0}, stress=lateral)
+    e0 = sim.energy()
+    sim.run(steps)
+    e1 = sim.energy()
+    work = e1["boundary_work"] - e0["boundary_work"]
+    residual = e1["total"] - e0["total"]
+    return work, residual, e1, e0
+
+
+@pytest.mark.parametrize("rolling", [False, True])
+def test_energy_balance_of_dense_frictional_packing_3d(packing3d, rolling):
+    sim = Simulation.load_checkpoint(packing3d)
+    work, residual, e1, e0 = _shear_energy_run(sim, 15_000, 3, rolling)
+    assert sim.strain()[0, 0] > 0.05
+    assert work > 0 and e1["friction"] - e0["friction"] > 0.1 * work
+    assert abs(residual) < 1e-3 * work, (residual / work, e1)
+
+
+def test_energy_balance_of_dense_frictional_packing_2d(packing2d):
+    sim = Simulation.load_checkpoint(packing2d)
+    work, residual, e1, e0 = _shear_energy_run(sim, 15_000, 2)
+    assert work > 0 and e1["friction"] - e0["friction"] > 0.1 * work
+    assert abs(residual) < 1e-3 * work, (residual / work, e1)
+
+
+def test_compaction_reaches_target_pressure(packing3d, packing2d):
+    for path, dim in ((packing3d, 3), (packing2d, 2)):
+        sim = Simulation.load_checkpoint(path)
+        s = np.diag(sim.stress)[:dim]
+        assert np.all(np.abs(s - 100e3) < 0.01 * 100e3)
+        assert sim.unbalanced_force < 0.02
+        c = sim.coordination()
+        assert c["Z"] > (4.0 if dim == 3 else 3.0)
+
+
+def _state(sim):
+    a = sim._a
+    return [a["pdat"].copy(), a["hs"].copy(), a["h"].copy(), a["acc"].copy()]
+
+
+def test_checkpoint_resume_is_bit_identical(packing3d, tmp_path):
+    ref = Simulation.load_checkpoint(packing3d)
+    ref.set_friction(0.5)
+    ref.control(strain_rate={"11": 3.0}, stress={"22": 100e3, "33": 100e3})
+    ref.run(700)
+    ck = tmp_path / "mid.npz"
+    ref.save_checkpoint(ck)
+    ref.run(900)
+    resumed = Simulation.load_checkpoint(ck)
+    resumed.run(900)
+    for a, b in zip(_state(ref), _state(resumed)):
+        assert np.array_equal(a, b)
+
+
+def test_same_seed_same_run_and_thread_count_independent(monkeypatch):
+    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES", 0)  # use the parallel kernel
+    runs = []
+    for threads in (1, 2, 2):
+        parts, cell = random_packing(200, dim=3, seed=11)
+        law = ContactLaw(LinearNormal(kn=1e5), CoulombTangential(mu=0.3, ks=0.75e5))
+        sim = Simulation(parts, cell, law, local_damping=0.2, threads=threads,
+                         servo=ServoSettings(gain=0.05, max_rate=2.0))
+        sim.control(stress={"11": 50e3, "22": 50e3, "33": 50e3})
+        sim.run(3000)
+        runs.append(_state(sim))
+    assert np.abs(runs[0][0]).max() > 0
+    for other in runs[1:]:
+        for a, b in zip(runs[0], other):
+            assert np.array_equal(a, b)
+    parts, cell = random_packing(200, dim=3, seed=12)
+    assert not np.array_equal(parts.positions, random_packing(200, dim=3, seed=11)[0].positions)
+
+
+# ---------------------------------------------------------------------------- bad input
+def _ok_parts():
+    return Particles.create(3, [[1e-3, 1e-3, 1e-3], [5e-3, 5e-3, 5e-3]], [1e-3, 1e-3], 2650.0)
+
+
+@pytest.mark.parametrize("make, words", [
+    (lambda: Particles.create(3, [[0, 0, 0]], [-1e-3]), "radius"),
+    (lambda: Particles.create(3, [[0, 0, 0]], [0.0]), "radius"),
+    (lambda: Particles.create(3, [[0, 0, 0]], [1e-3], density=0.0), "density"),
+    (lambda: Particles.create(3, [[np.nan, 0, 0]], [1e-3]), "positions"),
+    (lambda: Particles.create(3, [[0, 0]], [1e-3, 1e-3]), "positions"),
+    (lambda: LinearNormal(kn=-1.0), "kn"),
+    (lambda: LinearNormal(kn=0.0), "kn"),
+    (lambda: LinearNormal(kn=None, modulus=-5.0), "modulus"),
+    (lambda: LinearNormal(kn=1e5, damping=1.0), "damping"),
+    (lambda: LinearNormal(kn=1e5, damping=-0.1), "damping"),
+    (lambda: CoulombTangential(mu=-0.1), "friction"),
+    (lambda: CoulombTangential(mu=0.5, ks=0.0), "ks"),
+    (lambda: RollingResistance(mu_r=-1.0), "mu_r"),
+    (lambda: Simulation(_ok_parts(), box([0.01] * 3), local_damping=1.0), "local_damping"),
+    (lambda: Simulation(_ok_parts(), box([0.01] * 3), local_damping=-0.2), "local_damping"),
+    (lambda: Simulation(_ok_parts(), box([0.01] * 3), dt=0.0), "dt"),
+    (lambda: Simulation(_ok_parts(), box([0.01] * 3), dt=-1e-6), "dt"),
+    (lambda: Simulation(_ok_parts(), box([0.01] * 3), dt=1.0), "stability limit"),
+    (lambda: box([0.01, -0.01, 0.01]), "cell lengths"),
+])
+def test_bad_input_is_a_named_value_error(make, words):
+    with pytest.raises(ValueError, match=words):
+        make()
+
+
+def test_time_step_limit_message_states_range():
+    sim_ok = Simulation(_ok_parts(), box([0.01] * 3))
+    with pytest.raises(ValueError, match=r"dt must be in \(0, "):
+        Simulation(_ok_parts(), box([0.01] * 3), dt=1.01 * sim_ok.dt_critical)
+    assert sim_ok.dt == pytest.approx(0.25 * sim_ok.dt_critical)
+
+
+def test_bad_control_raises():
+    sim = Simulation(_ok_parts(), box([0.01] * 3))
+    with pytest.raises(ValueError, match="unknown"):
+        sim.control(strain_rate={"44": 1.0})
+    with pytest.raises(ValueError, match="twice"):
+        sim.control(strain_rate={"11": 1.0}, stress={"11": 1e5})
+    with pytest.raises(ValueError, match="> 0 Pa"):
+        sim.control(stress={"11": -1e5})
+    with pytest.raises(ValueError, match="mean_stress"):
+        sim.control(stress={"22": 1e5}, mean_stress=-3.0)
+    with pytest.raises(ValueError, match="finite"):
+        sim.control(strain_rate={"11": float("nan")})
