@@ -1,0 +1,228 @@
+"""Time series of a DEM element test and the result object.
+
+Every recorded row (one per ``record_every`` steps, see ``dem.run``) holds
+
+* ``step``, ``time`` (s, since the start of the test), ``segment`` (index in the path);
+* ``stress`` (3×3, Pa, compression positive, Love–Weber contact stress) and ``strain``
+  (3×3, logarithmic cell strain since the start of the test, compression positive; its
+  off-diagonal entries are *half the engineering shear strain* γ_ab = −(F_ab + F_ba)
+  (simple-shear kinematics), so that ``strain[0, 2] * 2`` is γ_13);
+* scalars, all compression positive:
+
+  - 3D: p = tr σ / 3, q = √(3/2 s:s) (s the stress deviator), ε_v = tr ε,
+    ε_q = √(2/3 e:e) (e the strain deviator), ``q_signed`` = σ_aa − ½(σ_bb + σ_cc) with a
+    the axial axis (negative in extension);
+  - 2D (seed 001): p = (σ_x + σ_y)/2, q = √((σ_x − σ_y)² + 4σ_xy²) (= σ_y − σ_x of seed 001
+    for a biaxial test with y major), ``q_signed`` = σ_y − σ_x exactly as seed 001 (axial
+    axis 2), ε_v = ε_x + ε_y, ε_q = √((ε_x − ε_y)² + γ_xy²);
+  - η = q/p, ``eta_signed`` = q_signed/p;
+  - ``e`` void ratio, ``n_por`` porosity;
+  - ``Z`` = 2C/N, ``Zm`` mechanical coordination (rattlers removed), ``Zs`` slip
+    coordination = 2 N_slip/N with N_slip the contacts at |f_t| ≥ 0.99 μ f_n (seed 004);
+  - ``unbalanced`` (mean |net force| / mean |contact force|);
+  - energy terms ``E_*`` in J (2D: J per metre of thickness): kinetic_translational,
+    kinetic_rotational, elastic, friction, viscous, local_damping, boundary_work, total
+    (the balance, ≈ 0);
+  - ``servo_error``: max over the stress-controlled normal components of |σ − σ*| / p*,
+    with σ* the current target (constant p included) and p* the mean of the targets.
+
+``Result`` is frozen: ``series`` (dict of arrays), ``meta`` (dict: every parameter, seed,
+package version, git revision), ``snapshots`` (list of .npz paths or ContactNetworks).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from constitutive.paths import measure
+
+__all__ = ["Recorder", "Result", "SCALARS", "row_from_sim"]
+
+ENERGY_KEYS = ("kinetic_translational", "kinetic_rotational", "elastic", "friction", "viscous",
+               "local_damping", "boundary_work", "total")
+SCALARS = ("step", "time", "segment", "p", "q", "q_signed", "eta", "eta_signed", "ev", "eq",
+           "e", "n_por", "Z", "Zm", "Zs", "n_sliding", "unbalanced", "servo_error") + \
+    tuple("E_" + k for k in ENERGY_KEYS)
+TENSORS = ("stress", "strain")
+VOIGT = (("11", 0, 0), ("22", 1, 1), ("33", 2, 2), ("12", 0, 1), ("13", 0, 2), ("23", 1, 2))
+
+
+def strain_tensor(sim) -> np.ndarray:
+    """Log strain of the cell since ``mark_reference`` (compression positive) with its
+    off-diagonal entries replaced by γ_ab/2, γ_ab = −(F_ab + F_ba) the engine's engineering
+    shear strain."""
+    e = sim.strain("log")
+    names = ("12",) if sim.dim == 2 else ("12", "13", "23")
+    for nm in names:
+        a, b = int(nm[0]) - 1, int(nm[1]) - 1
+        g = sim.shear_strain(nm)
+        e[a, b] = e[b, a] = 0.5 * g
+    return e
+
+
+def scalars(stress, strain, dim, axis):
+    """(p, q, q_signed, ev, eq) with the conventions of the module docstring."""
+    p = measure("p", stress, strain, dim=dim)
+    q = measure("q", stress, strain, dim=dim)
+    a = axis - 1
+    if dim == 2:
+        qs = stress[1, 1] - stress[0, 0] if a == 1 else stress[0, 0] - stress[1, 1]
+    else:
+        lat = [k for k in range(3) if k != a]
+        qs = stress[a, a] - 0.5 * (stress[lat[0], lat[0]] + stress[lat[1], lat[1]])
+    return p, q, float(qs), measure("ev", stress, strain, dim=dim), measure("eq", stress, strain, dim=dim)
+
+
+def row_from_sim(sim, *, time0: float, segment: int, axis: int, targets=None) -> dict:
+    """One record of ``sim`` (see the module docstring). ``targets``: the
+    ``SegmentTargets`` of the running segment for ``servo_error`` (NaN when None)."""
+    s = sim.stress
+    e = strain_tensor(sim)
+    p, q, qs, ev, eq = scalars(s, e, sim.dim, axis)
+    co = sim.coordination()
+    en = sim.energy()
+    err = np.nan
+    if targets is not None:
+        comps = ("11", "22", "12") if sim.dim == 2 else ("11", "22", "33", "12", "13", "23")
+        errs, tg = [], []
+        for k, c in enumerate(comps):
+            if targets.stress_controlled[k] and c[0] == c[1]:
+                i = int(c[0]) - 1
+                errs.append(abs(s[i, i] - targets.stress_target[k]))
+                tg.append(targets.stress_target[k])
+        if errs:
+            err = max(errs) / abs(np.mean(tg))
+    row = dict(step=sim.step, time=sim.time - time0, segment=segment, p=p, q=q, q_signed=qs,
+               eta=q / p if p != 0 else np.nan, eta_signed=qs / p if p != 0 else np.nan,
+               ev=ev, eq=eq, e=sim.void_ratio, n_por=sim.porosity, Z=co["Z"], Zm=co["Zm"],
+               Zs=2.0 * co["sliding"] / sim.n, n_sliding=co["sliding"],
+               unbalanced=sim.unbalanced_force, servo_error=err)
+    for k in ENERGY_KEYS:
+        row["E_" + k] = en[k]
+    row["stress"] = s
+    row["strain"] = e
+    return row
+
+
+class Recorder:
+    """Accumulates rows; ``arrays()`` gives the column arrays (tensors as (N, 3, 3))."""
+
+    def __init__(self, series: dict | None = None):
+        self.rows = []
+        if series:
+            n = len(series["step"])
+            for i in range(n):
+                self.rows.append({k: (np.array(v[i]) if k in TENSORS else v[i].item())
+                                  for k, v in series.items()})
+
+    def append(self, row: dict):
+        self.rows.append(row)
+
+    def __len__(self):
+        return len(self.rows)
+
+    def arrays(self) -> dict:
+        out = {}
+        for k in SCALARS:
+            dt = np.int64 if k in ("step", "segment", "n_sliding") else float
+            out[k] = np.array([r[k] for r in self.rows], dtype=dt)
+        for k in TENSORS:
+            out[k] = np.array([r[k] for r in self.rows], dtype=float).reshape(-1, 3, 3)
+        return out
+
+
+@dataclass(frozen=True)
+class Result:
+    """A finished (or partial) element test.
+
+    series : column arrays, see the module docstring (``series["stress"]`` (N, 3, 3) Pa,
+        ``series["p"]`` (N,) Pa, ...); attribute access works too (``result.p``).
+    meta : every parameter of the sample and of the run, seed, package version, git
+        revision, wall time, per-segment rates and inertia numbers.
+    snapshots : contact-network snapshots (file paths when the run had ``out``, else
+        ``ContactNetwork`` objects), with their strain values in ``meta["snapshots"]``.
+    """
+    series: dict
+    meta: dict = field(default_factory=dict)
+    snapshots: tuple = ()
+
+    def __getattr__(self, name):
+        series = object.__getattribute__(self, "series")
+        if name in series:
+            return series[name]
+        raise AttributeError(name)
+
+    def __len__(self):
+        return len(self.series["step"])
+
+    def component(self, name: str, kind: str = "stress") -> np.ndarray:
+        """Stress (Pa) or strain component series: name "11" ... "23"; strain shear
+        components are engineering γ."""
+        for nm, a, b in VOIGT:
+            if nm == name:
+                v = self.series[kind][:, a, b]
+                return 2.0 * v if (kind == "strain" and a != b) else v
+        raise ValueError(f"unknown component {name!r}; allowed 11 22 33 12 13 23")
+
+    @property
+    def axial_strain(self) -> np.ndarray:
+        """ε_a: strain of the axial axis (``meta["axis"]``), compression positive."""
+        a = int(self.meta.get("axis", 3 if self.meta.get("dim", 3) == 3 else 2)) - 1
+        return self.series["strain"][:, a, a]
+
+    # ------------------------------------------------------------------ files
+    def save(self, directory, name: str = "result") -> Path:
+        """``directory/name.npz`` (the series) and ``directory/name.json`` (meta)."""
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        tmp = d / (name + ".tmp.npz")
+        np.savez(tmp, **self.series)
+        tmp.replace(d / (name + ".npz"))
+        meta = dict(self.meta)
+        meta["snapshot_files"] = [str(s) for s in self.snapshots if isinstance(s, (str, Path))]
+        (d / (name + ".json")).write_text(json.dumps(meta, indent=1, default=_json_default))
+        return d / (name + ".npz")
+
+    @classmethod
+    def load(cls, directory, name: str = "result") -> "Result":
+        d = Path(directory)
+        if d.suffix == ".npz":
+            d, name = d.parent, d.stem
+        with np.load(d / (name + ".npz"), allow_pickle=False) as z:
+            series = {k: z[k].copy() for k in z.files}
+        js = d / (name + ".json")
+        meta = json.loads(js.read_text()) if js.exists() else {}
+        return cls(series, meta, tuple(meta.get("snapshot_files", ())))
+
+    def to_csv(self, path) -> Path:
+        """One row per record: the scalars, then σ and ε in Voigt order (s11..s23 in Pa,
+        e11 e22 e33 and engineering g12 g13 g23)."""
+        path = Path(path)
+        heads = list(SCALARS) + ["s" + nm for nm, _, _ in VOIGT] + \
+            [("e" if a == b else "g") + nm for nm, a, b in VOIGT]
+        with open(path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(heads)
+            st, sn = self.series["stress"], self.series["strain"]
+            for i in range(len(self)):
+                row = [self.series[k][i].item() for k in SCALARS]
+                row += [st[i, a, b] for _, a, b in VOIGT]
+                row += [sn[i, a, b] * (1 if a == b else 2) for _, a, b in VOIGT]
+                w.writerow([repr(float(x)) if isinstance(x, float) else x for x in row])
+        return path
+
+
+def _json_default(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    return repr(o)
