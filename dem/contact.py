@@ -239,30 +239,67 @@ class ContactLaw:
         return kn, ks
 
 
-# rows of the per-pair arrays (structure of arrays, so the force loop vectorises)
-PC_RI, PC_RJ, PC_MSTAR = 0, 1, 2                       # pair constants, set at list build
-G_L, G_DV, G_WI, G_WJ = 0, 3, 6, 9                      # gathered each step, 3 rows each
-O_F, O_TI, O_TJ = 0, 3, 6                               # force on j, torques on i and j
-O_EEL, O_DFRIC, O_DVISC, O_KN, O_SLIP, O_FNE = 9, 10, 11, 12, 13, 14
-O_ROWS = 15
-HIST_ROWS = 9                                           # shear force, rolling moment, viscous force
+# Per-pair data is structure-of-arrays (row = quantity, column = pair) so that the force
+# loop vectorises. Persistent rows: pair constants ``pc`` (set when the list is built),
+# history ``hs`` and the force outputs ``o`` read by the per-particle reduction. The
+# gathered inputs ``g`` and the statistics ``r`` live only in a per-thread chunk scratch.
+PC_RI, PC_RJ, PC_RSTAR, PC_MSTAR, PC_KN, PC_KS, PC_INVKS, PC_CN, PC_CT = range(9)
+PC_ROWS = 9
+HIST_ROWS = 9                      # shear force, rolling moment, viscous force (on j)
+O_ROWS = 9                         # force on j (0:3), torque on i (3:6), torque on j (6:9)
+G_ROWS = 12                        # l (0:3), v_j − v_i incl. affine (3:6), w_i (6:9), w_j (9:12)
+R_EEL, R_DFRIC, R_DVISC, R_KD, R_SLIP, R_FNE, R_CONTACT = range(7)
+R_ROWS = 7
+# law entries that the pair constants depend on (a change forces a list rebuild)
+PAIR_CONSTANT_LAW_FIELDS = (LAW_HERTZ, LAW_KN, LAW_KN_PER_R, LAW_KS, LAW_KS_PER_R, LAW_ZETA_N, LAW_ZETA_T)
 
 
 @njit(cache=True, error_model="numpy")
-def contact_forces(lp, dt, p0, p1, pc, g, hs, o):
-    """Forces of pairs p0..p1−1, branch-free so that LLVM vectorises the loop.
+def pair_constants(lp, pdat, pij, p0, p1, pc):
+    """Radii, R* = r_i r_j/(r_i + r_j), m* and — for the linear law — kn, ks, 1/ks and the
+    dashpot coefficients c = 2ζ√(m* k) of pairs p0..p1−1 (pdat layout of ``neighbors``)."""
+    hertz = lp[LAW_HERTZ] > 0.0
+    for p in range(p0, p1):
+        i = pij[p, 0]
+        j = pij[p, 1]
+        ri = pdat[i, 3]
+        rj = pdat[j, 3]
+        mi = pdat[i, 7]
+        mj = pdat[j, 7]
+        rstar = ri * rj / (ri + rj)
+        mstar = mi * mj / (mi + mj)
+        pc[PC_RI, p] = ri
+        pc[PC_RJ, p] = rj
+        pc[PC_RSTAR, p] = rstar
+        pc[PC_MSTAR, p] = mstar
+        if hertz:
+            kn = ks = 0.0
+        else:
+            kn = lp[LAW_KN] + lp[LAW_KN_PER_R] * 2.0 * rstar
+            ks = lp[LAW_KS] + lp[LAW_KS_PER_R] * 2.0 * rstar
+        pc[PC_KN, p] = kn
+        pc[PC_KS, p] = ks
+        pc[PC_INVKS, p] = 1.0 / ks if ks > 0.0 else 0.0
+        pc[PC_CN, p] = 2.0 * lp[LAW_ZETA_N] * math.sqrt(mstar * kn)
+        pc[PC_CT, p] = 2.0 * lp[LAW_ZETA_T] * math.sqrt(mstar * ks)
 
-    lp: the packed law as a tuple (``tuple(law.to_array())``); pc: pair constants (r_i, r_j,
-    m* = m_i m_j/(m_i + m_j)); g: gathered per-step data — branch vector l = x_j − x_i (m),
-    relative velocity v_j − v_i including the affine part L·l (m/s), angular velocities of
-    i and j (rad/s); hs: history (shear force on j, rolling moment on j, viscous force on j
-    of the previous step), updated in place;
-    o: outputs (rows ``O_*``): force on j, torques on i and j, stored elastic energy,
-    frictional and viscous dissipation of this step, normal tangent stiffness, sliding flag,
-    elastic normal force. Pairs not in contact get all outputs and history zero.
+
+@njit(cache=True, error_model="numpy")
+def contact_forces(lp, dt, p0, p1, pc, g, hs, o, r):
+    """Forces of pairs p0..p1−1, branch-free so that LLVM vectorises the loop (the law
+    switches are loop-invariant and get unswitched).
+
+    lp: the packed law as a tuple (``tuple(law.to_array())``); pc: pair constants (rows
+    ``PC_*``); g: chunk scratch (column p − p0) with the branch vector l = x_j − x_i (m), the
+    relative velocity v_j − v_i including the affine part L·l (m/s) and the angular
+    velocities of i and j (rad/s); hs: history (shear force on j, rolling moment on j,
+    viscous force on j of the previous step), updated in place; o: force on j, torques on i
+    and j; r: chunk scratch for the statistics (rows ``R_*``): stored elastic energy,
+    frictional and viscous dissipation of this step, kn/|l|², sliding flag, elastic normal
+    force, contact flag. Pairs not in contact get all outputs and history zero.
     """
     hertz = lp[LAW_HERTZ] > 0.0
-    kn0, knr, ks0, ksr = lp[LAW_KN], lp[LAW_KN_PER_R], lp[LAW_KS], lp[LAW_KS_PER_R]
+    damped = lp[LAW_ZETA_N] > 0.0 or lp[LAW_ZETA_T] > 0.0
     estar, gstar, mu = lp[LAW_ESTAR], lp[LAW_GSTAR], lp[LAW_MU]
     zeta_n, zeta_t = lp[LAW_ZETA_N], lp[LAW_ZETA_T]
     # an unsigned index spares Numba's negative-index wraparound, which blocks vectorising
@@ -270,9 +307,9 @@ def contact_forces(lp, dt, p0, p1, pc, g, hs, o):
         p = uint64(p0) + uint64(q)
         ri = pc[PC_RI, p]
         rj = pc[PC_RJ, p]
-        lx = g[0, p]
-        ly = g[1, p]
-        lz = g[2, p]
+        lx = g[0, q]
+        ly = g[1, q]
+        lz = g[2, q]
         rsum = ri + rj
         d2 = lx * lx + ly * ly + lz * lz
         c = 1.0 if d2 < rsum * rsum else 0.0
@@ -284,32 +321,44 @@ def contact_forces(lp, dt, p0, p1, pc, g, hs, o):
         delta = max(rsum - d, 0.0)
         ai = ri - 0.5 * delta
         aj = rj - 0.5 * delta
-        rstar = ri * rj / rsum
-        wix = g[6, p]
-        wiy = g[7, p]
-        wiz = g[8, p]
-        wjx = g[9, p]
-        wjy = g[10, p]
-        wjz = g[11, p]
+        wix = g[6, q]
+        wiy = g[7, q]
+        wiz = g[8, q]
+        wjx = g[9, q]
+        wjy = g[10, q]
+        wjz = g[11, q]
         # relative velocity of j with respect to i at the contact point
         sx = ai * wix + aj * wjx
         sy = ai * wiy + aj * wjy
         sz = ai * wiz + aj * wjz
-        vx = g[3, p] - (sy * nz - sz * ny)
-        vy = g[4, p] - (sz * nx - sx * nz)
-        vz = g[5, p] - (sx * ny - sy * nx)
+        vx = g[3, q] - (sy * nz - sz * ny)
+        vy = g[4, q] - (sz * nx - sx * nz)
+        vz = g[5, q] - (sx * ny - sy * nx)
         vn = vx * nx + vy * ny + vz * nz
         vtx = vx - vn * nx
         vty = vy - vn * ny
         vtz = vz - vn * nz
-        sq = math.sqrt(rstar * delta)
-        kn = 2.0 * estar * sq if hertz else kn0 + knr * 2.0 * rstar
-        ks = 8.0 * gstar * sq if hertz else ks0 + ksr * 2.0 * rstar
-        fne = (2.0 / 3.0) * kn * delta if hertz else kn * delta
-        e_n = (0.4 if hertz else 0.5) * fne * delta
-        mstar = pc[PC_MSTAR, p]
-        cn = 2.0 * zeta_n * math.sqrt(mstar * kn)
-        fn = fne - cn * vn
+        if hertz:
+            sq = math.sqrt(pc[PC_RSTAR, p] * delta)
+            kn = 2.0 * estar * sq
+            ks = 8.0 * gstar * sq
+            inv_ks = 1.0 / max(ks, 1e-300)
+            fne = (2.0 / 3.0) * kn * delta
+            e_n = 0.4 * fne * delta
+            cn = 0.0
+            ct0 = 0.0
+            if damped:
+                mstar = pc[PC_MSTAR, p]
+                cn = 2.0 * zeta_n * math.sqrt(mstar * kn)
+                ct0 = 2.0 * zeta_t * math.sqrt(mstar * ks)
+        else:
+            kn = pc[PC_KN, p]
+            ks = pc[PC_KS, p]
+            inv_ks = pc[PC_INVKS, p]
+            fne = kn * delta
+            e_n = 0.5 * fne * delta
+            cn = pc[PC_CN, p]
+            ct0 = pc[PC_CT, p]
 
         # carry the stored shear force into the current tangent plane keeping its
         # magnitude, spin it with the pair about the normal, then add the increment
@@ -341,34 +390,39 @@ def contact_forces(lp, dt, p0, p1, pc, g, hs, o):
         fsx = tx * cap * c
         fsy = ty * cap * c
         fsz = tz * cap * c
-        inv_ks = 1.0 / max(ks, 1e-300)
         # slip dissipation, exact for the incremental spring over the step:
         # (trial − final)·(old + final) / (2 ks)
         dfric = ((tx - fsx) * (f0x + fsx) + (ty - fsy) * (f0y + fsy)
                  + (tz - fsz) * (f0z + fsz)) * 0.5 * inv_ks
-        ct = 0.0 if slide else 2.0 * zeta_t * math.sqrt(mstar * ks)
         e_t = 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) * inv_ks
         hs[0, p] = fsx
         hs[1, p] = fsy
         hs[2, p] = fsz
-        # viscous force on j; its dissipation over the step is the trapezoidal rule with
-        # the previous step's viscous force, consistent with the leapfrog energy
-        fvx = (-cn * vn * nx - ct * vtx) * c
-        fvy = (-cn * vn * ny - ct * vty) * c
-        fvz = (-cn * vn * nz - ct * vtz) * c
-        dvisc = -0.5 * dt * ((hs[6, p] + fvx) * vx + (hs[7, p] + fvy) * vy
-                             + (hs[8, p] + fvz) * vz)
-        hs[6, p] = fvx
-        hs[7, p] = fvy
-        hs[8, p] = fvz
-        ftx = fsx - ct * vtx * c
-        fty = fsy - ct * vty * c
-        ftz = fsz - ct * vtz * c
+        fn = fne * c
+        ftx = fsx
+        fty = fsy
+        ftz = fsz
+        dvisc = 0.0
+        if damped:
+            ct = 0.0 if slide else ct0
+            # viscous force on j; its dissipation over the step is the trapezoidal rule with
+            # the previous step's viscous force, consistent with the leapfrog energy
+            fvx = (-cn * vn * nx - ct * vtx) * c
+            fvy = (-cn * vn * ny - ct * vty) * c
+            fvz = (-cn * vn * nz - ct * vtz) * c
+            dvisc = -0.5 * dt * ((hs[6, p] + fvx) * vx + (hs[7, p] + fvy) * vy
+                                 + (hs[8, p] + fvz) * vz)
+            hs[6, p] = fvx
+            hs[7, p] = fvy
+            hs[8, p] = fvz
+            fn -= cn * vn * c
+            ftx -= ct * vtx * c
+            fty -= ct * vty * c
+            ftz -= ct * vtz * c
         # torques of the tangential force: on i (a_i n) x (-F), on j (-a_j n) x F
         qx = ny * ftz - nz * fty
         qy = nz * ftx - nx * ftz
         qz = nx * fty - ny * ftx
-        fn *= c
         o[0, p] = fn * nx + ftx
         o[1, p] = fn * ny + fty
         o[2, p] = fn * nz + ftz
@@ -378,44 +432,47 @@ def contact_forces(lp, dt, p0, p1, pc, g, hs, o):
         o[6, p] = -aj * qx
         o[7, p] = -aj * qy
         o[8, p] = -aj * qz
-        o[9, p] = (e_n + e_t) * c
-        o[10, p] = dfric * c
-        o[11, p] = dvisc
-        o[12, p] = kn * c
-        o[13, p] = c if (slide and fne > 0.0 and mu > 0.0) else 0.0
-        o[14, p] = fne * c
+        r[R_EEL, q] = (e_n + e_t) * c
+        r[R_DFRIC, q] = dfric * c
+        r[R_DVISC, q] = dvisc
+        r[R_KD, q] = kn * inv * inv * c
+        r[R_SLIP, q] = c if (slide and fne > 0.0 and mu > 0.0) else 0.0
+        r[R_FNE, q] = fne * c
+        r[R_CONTACT, q] = c
 
 
 @njit(cache=True, error_model="numpy")
-def rolling_moments(lp, dt, p0, p1, pc, g, hs, o):
+def rolling_moments(lp, dt, p0, p1, pc, g, hs, o, r):
     """Elastic–perfectly-plastic rolling resistance of pairs p0..p1−1 (after
-    ``contact_forces``): adds the moment to the torques, its energy and slip dissipation."""
+    ``contact_forces``; same arrays): adds the moment on j to the torques, its stored energy
+    and its slip dissipation (exact for the incremental spring, as for sliding)."""
     mu_r, kr_f, hertz = lp[LAW_MU_R], lp[LAW_KR], lp[LAW_HERTZ] > 0.0
-    ks0, ksr, gstar = lp[LAW_KS], lp[LAW_KS_PER_R], lp[LAW_GSTAR]
+    gstar = lp[LAW_GSTAR]
     for q in range(p1 - p0):
         p = uint64(p0) + uint64(q)
-        ri = pc[PC_RI, p]
-        rj = pc[PC_RJ, p]
-        lx = g[0, p]
-        ly = g[1, p]
-        lz = g[2, p]
+        lx = g[0, q]
+        ly = g[1, q]
+        lz = g[2, q]
         d = math.sqrt(lx * lx + ly * ly + lz * lz)
         nx = lx / d
         ny = ly / d
         nz = lz / d
-        rstar = ri * rj / (ri + rj)
-        fne = o[O_FNE, p]
-        c = 1.0 if fne > 0.0 else 0.0
-        delta = max(ri + rj - d, 0.0)
-        ks = 8.0 * gstar * math.sqrt(rstar * delta) if hertz else ks0 + ksr * 2.0 * rstar
+        rstar = pc[PC_RSTAR, p]
+        fne = r[R_FNE, q]
+        c = r[R_CONTACT, q]
+        if hertz:
+            delta = max(pc[PC_RI, p] + pc[PC_RJ, p] - d, 0.0)
+            ks = 8.0 * gstar * math.sqrt(rstar * delta)
+        else:
+            ks = pc[PC_KS, p]
         kr = max(kr_f * ks * rstar * rstar, 1e-300)
         mx = hs[3, p]
         my = hs[4, p]
         mz = hs[5, p]
         mdn = mx * nx + my * ny + mz * nz
-        wrx = g[9, p] - g[6, p]
-        wry = g[10, p] - g[7, p]
-        wrz = g[11, p] - g[8, p]
+        wrx = g[9, q] - g[6, q]
+        wry = g[10, q] - g[7, q]
+        wrz = g[11, q] - g[8, q]
         wdn = wrx * nx + wry * ny + wrz * nz
         m0x = mx - mdn * nx
         m0y = my - mdn * ny
@@ -430,9 +487,9 @@ def rolling_moments(lp, dt, p0, p1, pc, g, hs, o):
         mx = tx * cap
         my = ty * cap
         mz = tz * cap
-        o[O_DFRIC, p] += ((tx - mx) * (m0x + mx) + (ty - my) * (m0y + my)
+        r[R_DFRIC, q] += ((tx - mx) * (m0x + mx) + (ty - my) * (m0y + my)
                           + (tz - mz) * (m0z + mz)) * 0.5 / kr
-        o[O_EEL, p] += 0.5 * (mx * mx + my * my + mz * mz) / kr
+        r[R_EEL, q] += 0.5 * (mx * mx + my * my + mz * mz) / kr
         hs[3, p] = mx
         hs[4, p] = my
         hs[5, p] = mz

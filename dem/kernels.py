@@ -23,10 +23,12 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import njit, prange
 
-from .contact import contact_forces, rolling_moments, LAW_MU_R, O_EEL, O_DFRIC, O_DVISC, O_KN, O_SLIP, O_FNE
+from .contact import (contact_forces, rolling_moments, pair_constants, LAW_MU_R, R_EEL,
+                      R_DFRIC, R_DVISC, R_KD, R_SLIP, R_FNE, R_CONTACT)
 from .neighbors import (PR, PV, PM, PW, PI, build_pairs, build_adjacency, image_shifts,
                         inverse3, wrap_positions)
 
@@ -152,7 +154,7 @@ def _stop_reached(acc, h, h0, mode, tg, spar, dim):
 
 def _advance(nsteps, dim, dt, skin, damp, lp,
             pdat, inv, frc, disp,
-            pij, pc, g, hs, o, adj, pair_off, adj_off, new_ij, new_off,
+            pij, pc, hs, o, adj, pair_off, adj_off, new_ij, new_off, gs, rs,
             h, h0, hbuild, lgrad, mode, target, rate, spar, acc):
     n = pdat.shape[0]
     table = np.empty((27, 3))
@@ -182,7 +184,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
             inverse3(h, hinv)
             wrap_positions(pdat, h, hinv, dim)
             npairs_old = int(acc[A_NPAIRS])
-            scratch = g[:hs.shape[0]]  # the gather rows are free between steps
+            scratch = np.empty_like(hs)  # transient: the merged history
             cnt = build_pairs(pdat, h, dim, skin, pij, hs, pair_off, new_ij, scratch, new_off)
             if cnt > new_ij.shape[0]:
                 # keep the rebuild pending; A_REBUILD carries the capacity needed
@@ -194,11 +196,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
                     pij[p, q] = new_ij[p, q]
                 for q in range(hs.shape[0]):
                     hs[q, p] = scratch[q, p]
-                i = pij[p, 0]
-                j = pij[p, 1]
-                pc[0, p] = pdat[i, PR]
-                pc[1, p] = pdat[j, PR]
-                pc[2, p] = pdat[i, PM] * pdat[j, PM] / (pdat[i, PM] + pdat[j, PM])
+            pair_constants(lp, pdat, pij, 0, cnt, pc)
             for i in range(n + 1):
                 pair_off[i] = new_off[i]
             build_adjacency(pij, cnt, n, adj_off, adj)
@@ -225,35 +223,39 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
         for c in prange(nchunk):
             p0 = c * PAIR_CHUNK
             p1 = min(npairs, p0 + PAIR_CHUNK)
-            # gather (scalar), then the branch-free force loop (vectorised)
+            # gather (scalar) into this thread's scratch, then the branch-free force loop
+            g = gs[numba.get_thread_id()]
+            r = rs[numba.get_thread_id()]
             for p in range(p0, p1):
+                q = p - p0
                 i = pij[p, 0]
                 j = pij[p, 1]
                 k = pij[p, 2]
                 lx = pdat[j, 0] - pdat[i, 0] + table[k, 0]
                 ly = pdat[j, 1] - pdat[i, 1] + table[k, 1]
                 lz = pdat[j, 2] - pdat[i, 2] + table[k, 2]
-                g[0, p] = lx
-                g[1, p] = ly
-                g[2, p] = lz
-                g[3, p] = pdat[j, PV] - pdat[i, PV] + l00 * lx + l01 * ly + l02 * lz
-                g[4, p] = pdat[j, PV + 1] - pdat[i, PV + 1] + l10 * lx + l11 * ly + l12 * lz
-                g[5, p] = pdat[j, PV + 2] - pdat[i, PV + 2] + l20 * lx + l21 * ly + l22 * lz
-                g[6, p] = pdat[i, PW]
-                g[7, p] = pdat[i, PW + 1]
-                g[8, p] = pdat[i, PW + 2]
-                g[9, p] = pdat[j, PW]
-                g[10, p] = pdat[j, PW + 1]
-                g[11, p] = pdat[j, PW + 2]
-            contact_forces(lp, dt, p0, p1, pc, g, hs, o)
+                g[0, q] = lx
+                g[1, q] = ly
+                g[2, q] = lz
+                g[3, q] = pdat[j, PV] - pdat[i, PV] + l00 * lx + l01 * ly + l02 * lz
+                g[4, q] = pdat[j, PV + 1] - pdat[i, PV + 1] + l10 * lx + l11 * ly + l12 * lz
+                g[5, q] = pdat[j, PV + 2] - pdat[i, PV + 2] + l20 * lx + l21 * ly + l22 * lz
+                g[6, q] = pdat[i, PW]
+                g[7, q] = pdat[i, PW + 1]
+                g[8, q] = pdat[i, PW + 2]
+                g[9, q] = pdat[j, PW]
+                g[10, q] = pdat[j, PW + 1]
+                g[11, q] = pdat[j, PW + 2]
+            contact_forces(lp, dt, p0, p1, pc, g, hs, o, r)
             if rolling:
-                rolling_moments(lp, dt, p0, p1, pc, g, hs, o)
+                rolling_moments(lp, dt, p0, p1, pc, g, hs, o, r)
             s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
             eel = dfr = dvi = ncon = sfc = k0 = k1 = k2 = nslip = 0.0
             for p in range(p0, p1):
-                lx = g[0, p]
-                ly = g[1, p]
-                lz = g[2, p]
+                q = p - p0
+                lx = g[0, q]
+                ly = g[1, q]
+                lz = g[2, q]
                 fx = o[0, p]
                 fy = o[1, p]
                 fz = o[2, p]
@@ -266,17 +268,17 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
                 s6 += fz * lx
                 s7 += fz * ly
                 s8 += fz * lz
-                eel += o[O_EEL, p]
-                dfr += o[O_DFRIC, p]
-                dvi += o[O_DVISC, p]
-                ncon += 1.0 if o[O_EEL, p] > 0.0 else 0.0
-                sfc += o[O_FNE, p]
-                # axial stiffness of the packing: kn n_a^2 l_a^2 = kn l_a^4 / |l|^2
-                kd = o[O_KN, p] / (lx * lx + ly * ly + lz * lz)
+                eel += r[R_EEL, q]
+                dfr += r[R_DFRIC, q]
+                dvi += r[R_DVISC, q]
+                ncon += r[R_CONTACT, q]
+                sfc += r[R_FNE, q]
+                # axial stiffness of the packing: kn n_a^2 l_a^2 = (kn / |l|^2) l_a^4
+                kd = r[R_KD, q]
                 k0 += kd * (lx * lx) * (lx * lx)
                 k1 += kd * (ly * ly) * (ly * ly)
                 k2 += kd * (lz * lz) * (lz * lz)
-                nslip += o[O_SLIP, p]
+                nslip += r[R_SLIP, q]
             loc = cacc[c]
             loc[0] = s0
             loc[1] = s1

@@ -52,15 +52,20 @@ VOIGT = (("11", 0, 0), ("22", 1, 1), ("33", 2, 2), ("12", 0, 1), ("13", 0, 2), (
 
 
 def strain_tensor(sim) -> np.ndarray:
-    """Log strain of the cell since ``mark_reference`` (compression positive) with its
-    off-diagonal entries replaced by γ_ab/2, γ_ab = −(F_ab + F_ba) the engine's engineering
-    shear strain."""
-    e = sim.strain("log")
-    names = ("12",) if sim.dim == 2 else ("12", "13", "23")
-    for nm in names:
-        a, b = int(nm[0]) - 1, int(nm[1]) - 1
-        g = sim.shear_strain(nm)
-        e[a, b] = e[b, a] = 0.5 * g
+    """Strain of the cell since ``mark_reference``, compression positive: diagonal
+    ε_aa = −ln F_aa (F = H H_ref⁻¹ the deformation gradient), off-diagonal γ_ab/2 with
+    γ_ab = −(F_ab + F_ba) the engine's engineering shear strain.
+
+    The engine's shear kinematics keep F upper triangular, so −ln F_aa is exactly the time
+    integral of the prescribed normal strain rate (zero lateral strain in simple shear stays
+    exactly zero, whereas the Hencky tensor would show −γ²/4) and tr ε = −ln(V/V_ref)
+    exactly. Without shear it equals the logarithmic (Hencky) strain."""
+    eng = sim.strain("engineering")  # −sym(F − I): F_aa = 1 − eng_aa, F_ab + F_ba = −2 eng_ab
+    e = np.zeros((3, 3))
+    d = sim.dim
+    e[:d, :d] = eng[:d, :d]
+    for a in range(d):
+        e[a, a] = -np.log(1.0 - eng[a, a])
     return e
 
 

@@ -1,0 +1,100 @@
+"""DEM throughput on the standard "peri-triax" scene (engine issue).
+
+Periodic cube, N spheres with radii uniform in [0.7, 1.3] mm, density 2650 kg/m³,
+kn = 1e5 N/m, ks = 0.75e5 N/m, Coulomb μ = 0.5 (0 while compacting), Cundall local damping
+0.2, dt = 1.5076e-6 s; frictionless isotropic compaction to 100 kPa, then S steps of axial
+compression at 3.07 1/s with both lateral stresses servo-held at 100 kPa — those S steps are
+timed. ``--dim 2`` runs disks of unit thickness with kn = 1e8 N/m per metre (so that the
+overlaps are as small as in 3D) and dt = 0.25 × the critical step.
+
+    python benchmarks/dem_throughput.py --n 2000 --steps 2000 --threads 1 --json
+
+Prints one JSON line. Compilation (or loading from the Numba cache) is excluded from the
+timed window and reported as ``compile_s``. The compacted packing is cached under
+``--cache`` (default benchmarks/.cache) so repeated runs skip the compaction.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--dim", type=int, default=3, choices=(2, 3))
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--repeat", type=int, default=3, help="timed windows; the best is reported")
+    ap.add_argument("--cache", default=str(Path(__file__).with_name(".cache")))
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    os.environ.setdefault("NUMBA_NUM_THREADS", str(max(args.threads, 1)))
+
+    import numba
+    import numpy as np
+    from dem import (Simulation, ContactLaw, LinearNormal, CoulombTangential, ServoSettings)
+    from dem.generate import random_packing
+    import dem.engine as engine
+
+    numba.set_num_threads(args.threads)
+    kn = 1e5 if args.dim == 3 else 1e8
+    law = ContactLaw(LinearNormal(kn=kn), CoulombTangential(mu=0.0, ks=0.75 * kn))
+    cache = Path(args.cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    ck = cache / f"peritriax_d{args.dim}_n{args.n}_s{args.seed}.npz"
+    compaction_s = None
+    t0 = time.perf_counter()
+    if ck.exists():
+        sim = Simulation.load_checkpoint(ck)
+        sim.threads = args.threads
+        sim.run(1)  # loads/compiles the kernel outside the timed window
+    else:
+        parts, cell = random_packing(args.n, (0.7e-3, 1.3e-3), dim=args.dim, seed=args.seed)
+        dt = 1.5076e-6 if args.dim == 3 else None
+        sim = Simulation(parts, cell, law, local_damping=0.2, dt=dt, threads=args.threads,
+                         servo=ServoSettings(gain=0.05, max_rate=2.0))
+        sim.run(1)
+        tc = time.perf_counter()
+        sim.compact(100e3, tol_stress=0.005, tol_unbalanced=0.01)
+        compaction_s = time.perf_counter() - tc
+        sim.save_checkpoint(ck)
+    compile_s = time.perf_counter() - t0 - (compaction_s or 0.0)
+    phi = 1.0 - sim.porosity
+    sim.set_friction(0.5)
+    sim.mark_reference()
+    lateral = {"22": 100e3, "33": 100e3} if args.dim == 3 else {"22": 100e3}
+    sim.control(strain_rate={"11": 3.07}, stress=lateral)
+    sim.run(1)  # the kernel variant for this thread count, compiled outside the window
+    best = float("inf")
+    for _ in range(args.repeat):
+        t = time.perf_counter()
+        sim.run(args.steps, chunk=args.steps)
+        best = min(best, time.perf_counter() - t)
+    coord = sim.coordination()
+    nbytes = sum(a.nbytes for a in sim._a.values())
+    out = {
+        "particle_steps_per_s": args.n * args.steps / best,
+        "coordination": coord["Z"],
+        "n": args.n, "steps": args.steps, "threads": args.threads, "dt": sim.dt,
+        "dim": args.dim, "compile_s": round(compile_s, 3),
+        "wall_s": round(best, 4), "packing_fraction": round(phi, 4),
+        "bytes_per_particle": round(nbytes / args.n, 1),
+        "pairs_per_particle": round(float(sim._a["acc"][engine.K.A_NPAIRS]) / args.n, 3),
+        "compaction_s": None if compaction_s is None else round(compaction_s, 2),
+        "q_kpa": round((sim.stress[0, 0] - sim.stress[1, 1]) / 1e3, 2),
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k:>22}: {v}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
