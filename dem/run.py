@@ -26,7 +26,7 @@ every recorded chunk, so they overshoot by at most ``record_every`` steps. A str
 segment whose end is a stress quantity ends at equilibrium (stress within
 ``equilibrium_tol[0]`` · p* and unbalanced ratio below ``equilibrium_tol[1]``).
 
-Servo. Shearing uses ``ServoSettings(gain=0.5, max_rate=10 × ε̇, smoothing=0.0)`` unless
+Servo. Shearing uses ``ServoSettings(gain=0.8, max_rate=10 × ε̇, smoothing=0.0)`` unless
 ``servo`` is given (see docs/element_tests.md for the measured stress errors).
 
 Output. With ``out`` the run writes, as it goes, ``checkpoint.npz`` (engine checkpoint),
@@ -57,7 +57,7 @@ from .record import Recorder, Result, row_from_sim, strain_tensor, _json_default
 __all__ = ["run", "segment_control", "strain_rate_for_inertia", "inertia_number",
            "DEFAULT_SERVO_GAIN"]
 
-DEFAULT_SERVO_GAIN = 0.5
+DEFAULT_SERVO_GAIN = 0.8
 KERNEL_STRAINS = ("e11", "e22", "e33", "g12", "g13", "g23")
 STRESS_Q = ("p", "q", "s11", "s22", "s33", "s12", "s13", "s23")
 
@@ -189,7 +189,7 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
         record at or past each value; 0 = before shearing).
     inertia : target inertia number I (> 0) with ``rate="inertia"``; max_rate caps the rate
         (1/s). ``rate="path"`` takes the path's rates as given.
-    servo : ServoSettings while a segment runs; default gain 0.5, max_rate 10·ε̇,
+    servo : ServoSettings while a segment runs; default gain 0.8, max_rate 10·ε̇,
         smoothing 0.
     out : directory for results, checkpoints and snapshots (see module docstring).
     callback : called as callback(sim, result_so_far_rows) after every record (may raise to
@@ -438,7 +438,8 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
     meta = dict(label=label, dim=dim, axis=axis, n=sim.n, seed=smeta.get("seed"),
                 sample=smeta, run=config, segments=state["segments"],
                 snapshots=state["snapshot_meta"], test_quantity=squant,
-                dt=sim.dt, steps=sim.step, wall_s=state["wall_s"], mean_diameter=dmean,
+                dt=sim.dt, steps=sim.step - state["segments"][0]["start_step"],
+                final_step=sim.step, wall_s=state["wall_s"], mean_diameter=dmean,
                 density=density, contact_law=sim.law.to_dict(),
                 local_damping=sim.local_damping, package_version=_version(),
                 git_revision=state["git_revision"], git_dirty=state["git_dirty"],
