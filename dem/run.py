@@ -301,9 +301,11 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
                 break
             net = sim.contacts()
             meta = dict(net.meta)
+            et = strain_tensor(sim)
+            nm = "gamma" if squant[0] == "g" else ("axial" if squant[0] == "e" else "value")
             meta.update(requested=want, quantity=squant, value=v, axis=axis,
-                        strain=strain_tensor(sim).tolist(), step=sim.step,
-                        segment=state["seg"])
+                        strain={nm: v, "ev": _value("ev", sim, 0.0), "eq": _value("eq", sim, 0.0)},
+                        strain_tensor=et.tolist(), step=sim.step, segment=state["seg"])
             from .network import ContactNetwork
             net = ContactNetwork(**{**net.__dict__, "meta": meta})
             k = state["next_snap"]
@@ -321,7 +323,8 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
     if progress:
         try:
             from tqdm.auto import tqdm
-            bar = tqdm(total=len(path), unit="seg", dynamic_ncols=True)
+            bar = tqdm(total=100.0, unit="%", dynamic_ncols=True,
+                       bar_format="{l_bar}{bar}| {n:.1f}/100% [{elapsed}{postfix}]")
         except ImportError:
             bar = None
     stopped_global = False
@@ -419,9 +422,10 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
                     frac = min(1.0, (k + (abs(v - start_v) / abs(goal - start_v)
                                           if q == squant and goal != start_v else 0.0)) / len(path))
                     left = el * (1 - frac) / frac if frac > 0 else float("nan")
-                    bar.set_postfix_str(f"{squant}={v:.4f} {sim.step / max(el, 1e-9):.0f} "
+                    nst = sim.step - state["segments"][0]["start_step"]
+                    bar.set_postfix_str(f"{squant}={v:.4f} {nst / max(el, 1e-9):.0f} "
                                         f"steps/s left≈{left:.0f}s")
-                    bar.n = round(frac * len(path), 3)
+                    bar.n = round(100.0 * frac, 2)
                     bar.refresh()
                 if len(rec) % checkpoint_every == 0 and not seg_done:
                     save_state()

@@ -1,0 +1,80 @@
+"""Standard drained triaxial test on the "peri-triax" scene (issue 3, Benchmark).
+
+N = 2000 spheres, radii uniform 0.7–1.3 mm, ρ = 2650 kg/m³, kn = 1e5 N/m, ks = 0.75e5 N/m,
+Cundall damping 0.2, dt = 1.5076e-6 s; frictionless isotropic compaction to 100 kPa, then
+μ = 0.5 and axial compression (axis 3) to 30 % axial strain at 3.07 1/s (inertia number
+1e-3 for d = 2 mm) with both lateral stresses servo-held at 100 kPa.
+
+    python benchmarks/triaxial_standard.py --json [--seed K] [--n 2000] [--out DIR]
+
+prints one JSON line: wall_s (preparation + shearing, s, JIT excluded), compile_s (JIT
+compile or cache load), prep_s, shear_s, steps (shearing steps), e0, peak_stress_ratio (max
+q/p), strain_at_peak, cs_stress_ratio (mean q/p over 25–30 % axial strain), e_cs (mean void
+ratio there), ev_end (volumetric strain, compression positive), Z_cs, servo_error_max
+(lateral stress error / 100 kPa after 1 % strain).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON line")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--n", type=int, default=2000)
+    ap.add_argument("--strain", type=float, default=0.30)
+    ap.add_argument("--rate", type=float, default=3.07, help="axial strain rate, 1/s")
+    ap.add_argument("--out", default=None, help="directory for the result files")
+    a = ap.parse_args(argv)
+
+    t0 = time.perf_counter()
+    from dem import Simulation, ContactLaw, LinearNormal, CoulombTangential
+    from dem.generate import random_packing
+    # JIT compile (or load from cache) on a tiny packing so the timings below are the physics
+    p, c = random_packing(30, seed=1)
+    s = Simulation(p, c, ContactLaw(LinearNormal(kn=1e5), CoulombTangential(mu=0.5, ks=0.75e5)),
+                   local_damping=0.2)
+    s.control(stress={"11": 1e3, "22": 1e3, "33": 1e3})
+    s.run(10)
+    from dem.prepare import prepare
+    from dem.run import run
+    from constitutive.paths import triaxial_compression
+    compile_s = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    sample = prepare(a.n, dim=3, p0=100e3, mu_prep=0.0, mu=0.5, seed=a.seed)
+    prep_s = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    res = run(sample, triaxial_compression(100e3, strain=a.strain, rate=a.rate), rate="path",
+              record_every=0.001, out=a.out)
+    shear_s = time.perf_counter() - t2
+    ea = res.axial_strain
+    eta = res.eta
+    k = int(np.argmax(eta))
+    cs = (ea >= 0.25 * a.strain / 0.30) & (ea <= a.strain + 1e-9)
+    after = ea > 0.01
+    out = dict(wall_s=round(prep_s + shear_s, 2), compile_s=round(compile_s, 2),
+               prep_s=round(prep_s, 2), shear_s=round(shear_s, 2), steps=int(res.meta["steps"]),
+               n=a.n, seed=a.seed, e0=round(sample.e0, 4), Z0=round(sample.meta["Z0"], 3),
+               peak_stress_ratio=round(float(eta[k]), 4), strain_at_peak=round(float(ea[k]), 4),
+               cs_stress_ratio=round(float(np.mean(eta[cs])), 4),
+               e_cs=round(float(np.mean(res.e[cs])), 4), ev_end=round(float(res.ev[-1]), 4),
+               Z_cs=round(float(np.mean(res.Z[cs])), 3),
+               servo_error_max=round(float(np.nanmax(res.servo_error[after])), 5),
+               servo_error_mean=round(float(np.nanmean(res.servo_error[after])), 5))
+    if a.json:
+        print(json.dumps(out))
+    else:
+        for kk, v in out.items():
+            print(f"{kk:>20s}  {v}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
