@@ -32,6 +32,8 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=3, help="timed windows; the best is reported")
     ap.add_argument("--cache", default=str(Path(__file__).with_name(".cache")))
+    ap.add_argument("--skin", type=float, default=None,
+                    help="Verlet skin as a fraction of the mean radius (default: the engine's)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     os.environ.setdefault("NUMBA_NUM_THREADS", str(max(args.threads, 1)))
@@ -65,6 +67,9 @@ def main(argv=None):
         compaction_s = time.perf_counter() - tc
         sim.save_checkpoint(ck)
     compile_s = time.perf_counter() - t0 - (compaction_s or 0.0)
+    skin = engine.DEFAULT_SKIN_FRACTION if args.skin is None else args.skin
+    sim.skin = skin * float(sim.radius.mean())
+    sim._a["acc"][engine.K.A_REBUILD] = 1.0
     phi = 1.0 - sim.porosity
     sim.set_friction(0.5)
     sim.mark_reference()
@@ -86,6 +91,8 @@ def main(argv=None):
         "wall_s": round(best, 4), "packing_fraction": round(phi, 4),
         "bytes_per_particle": round(nbytes / args.n, 1),
         "pairs_per_particle": round(float(sim._a["acc"][engine.K.A_NPAIRS]) / args.n, 3),
+        "skin_over_rmean": round(sim.skin / float(sim.radius.mean()), 3),
+        "rebuilds": int(sim._a["acc"][engine.K.A_NREB]),
         "compaction_s": None if compaction_s is None else round(compaction_s, 2),
         "q_kpa": round((sim.stress[0, 0] - sim.stress[1, 1]) / 1e3, 2),
     }

@@ -32,6 +32,9 @@ from .neighbors import PCOLS, PR, PV, PM, PW, PI, spatial_order
 
 COMPONENTS = {"11": (0, 0), "22": (1, 1), "33": (2, 2), "12": (0, 1), "13": (0, 2), "23": (1, 2)}
 COMPONENTS_2D = ("11", "22", "12")
+# Verlet skin / mean radius: quasi-static packings rebuild rarely, so a thin skin (fewer
+# pairs per step) is fastest; see benchmarks/dem_throughput.py --skin
+DEFAULT_SKIN_FRACTION = 0.04
 # below this many particles a step is too short to share between threads
 PARALLEL_MIN_PARTICLES = 1000
 
@@ -84,7 +87,7 @@ class Simulation:
     dt : time step, s; default ``safety`` × ``critical_time_step``; above the critical
         step it is refused
     safety : fraction of the critical step used when ``dt`` is not given, in (0, 1]
-    skin : Verlet skin, m; default 0.3 × mean radius
+    skin : Verlet skin, m; default 0.04 × mean radius (fastest in benchmarks/dem_throughput.py)
     threads : Numba threads for the force loops (results do not depend on it)
     """
 
@@ -110,7 +113,7 @@ class Simulation:
             raise ValueError(f"dt = {dt:.4g} s is above the stability limit: dt must be in "
                              f"(0, {self.dt_critical:.4g}] s for this packing and contact law")
         rmean = float(particles.radius.mean())
-        skin = 0.3 * rmean if skin is None else float(skin)
+        skin = DEFAULT_SKIN_FRACTION * rmean if skin is None else float(skin)
         if not (math.isfinite(skin) and skin > 0):
             raise ValueError(f"skin must be finite and > 0 m, got {skin!r}")
         self.threads = threads
