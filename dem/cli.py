@@ -113,8 +113,13 @@ def _do_test(args, kind):
 def _do_micro(args):
     from .microplots import write_micro_plots
     written = write_micro_plots(args.result_dir)
-    print(json.dumps({"written": [str(w) for w in (written or [])]} if isinstance(written, (list, tuple))
-                     else {"written": str(written)}))
+    if isinstance(written, dict):
+        written = {k: str(v) for k, v in written.items()}
+    elif isinstance(written, (list, tuple)):
+        written = [str(w) for w in written]
+    else:
+        written = str(written)
+    print(json.dumps({"written": written}))
     return 0
 
 

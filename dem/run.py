@@ -328,6 +328,7 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
         except ImportError:
             bar = None
     stopped_global = False
+    last_bar = [0.0]
     try:
         while state["seg"] < len(path) and not stopped_global:
             k = state["seg"]
@@ -416,7 +417,8 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
                         seg_done = True
                 if callback is not None:
                     callback(sim, rec.rows)
-                if bar is not None:
+                if bar is not None and _time.perf_counter() - last_bar[0] > 0.5:
+                    last_bar[0] = _time.perf_counter()
                     v = _value(squant, sim, state["test_time0"])
                     el = wall0 + _time.perf_counter() - t_wall
                     frac = min(1.0, (k + (abs(v - start_v) / abs(goal - start_v)
