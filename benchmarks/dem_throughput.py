@@ -74,7 +74,8 @@ def main(argv=None):
     sim.set_friction(0.5)
     sim.mark_reference()
     lateral = {"22": 100e3, "33": 100e3} if args.dim == 3 else {"22": 100e3}
-    sim.control(strain_rate={"11": 3.07}, stress=lateral)
+    sim.control(strain_rate={"11": 3.07}, stress=lateral,
+                servo=ServoSettings(gain=0.05, max_rate=20.0))
     sim.run(1)  # the kernel variant for this thread count, compiled outside the window
     best = float("inf")
     for _ in range(args.repeat):

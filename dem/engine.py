@@ -49,7 +49,7 @@ class ServoSettings:
     (new = smoothing · old + (1 − smoothing) · servo).
     """
     gain: float = 0.05
-    max_rate: float = 1.0
+    max_rate: float = 10.0
     smoothing: float = 0.0
 
     def __post_init__(self):
