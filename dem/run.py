@@ -27,7 +27,8 @@ segment whose end is a stress quantity ends at equilibrium (stress within
 ``equilibrium_tol[0]`` · p* and unbalanced ratio below ``equilibrium_tol[1]``).
 
 Servo. Shearing uses ``ServoSettings(gain=0.8, max_rate=10 × ε̇, smoothing=0.0)`` unless
-``servo`` is given (see docs/element_tests.md for the measured stress errors).
+``servo`` is given, plus an integral correction of the targets between records
+(``integral=0.3``) (see docs/element_tests.md for the measured stress errors).
 
 Output. With ``out`` the run writes, as it goes, ``checkpoint.npz`` (engine checkpoint),
 ``progress.npz`` (series so far) and ``state.json`` every ``checkpoint_every`` records and at
@@ -172,7 +173,8 @@ def _value(q, sim, time0):
 
 def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_quantity=None,
         inertia: float = 1e-3, rate: str = "inertia", max_rate: float = 100.0,
-        servo: ServoSettings | None = None, equilibrium_tol=(0.005, 0.01),
+        servo: ServoSettings | None = None, integral: float = 0.3,
+        equilibrium_tol=(0.005, 0.01),
         max_steps: int = 50_000_000, out=None, checkpoint_every: int = 50,
         resume: bool = True, progress: bool = False, callback=None, label: str = "") -> Result:
     """Run ``path`` on ``sample`` (not modified: a copy is sheared) and return a Result.
@@ -191,6 +193,11 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
         (1/s). ``rate="path"`` takes the path's rates as given.
     servo : ServoSettings while a segment runs; default gain 0.8, max_rate 10·ε̇,
         smoothing 0.
+    integral : integral action added in Python between records (0 switches it off): after
+        every record the target handed to the kernel servo is lowered by ``integral`` × the
+        measured stress error (mean stress with constant p), which removes the servo's
+        steady lag r·K·dt/gain (the proportional kernel servo alone lags by ≈ 0.6 % in 2D at
+        I = 1e-3). Only while a segment strains; stress-driven segments are left alone.
     out : directory for results, checkpoints and snapshots (see module docstring).
     callback : called as callback(sim, result_so_far_rows) after every record (may raise to
         abort; the run then resumes from ``out``).
@@ -222,7 +229,8 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
     config = dict(path=[asdict(s) for s in path], until=None if until is None else asdict(until),
                   record_every=record_every, snapshots=snapshots, snapshot_quantity=squant,
                   inertia=inertia, rate=rate, max_rate=max_rate,
-                  servo=None if servo is None else asdict(servo), equilibrium_tol=list(equilibrium_tol),
+                  servo=None if servo is None else asdict(servo), integral=integral,
+                  equilibrium_tol=list(equilibrium_tol),
                   max_steps=max_steps, label=label)
     key = hashlib.sha256(json.dumps(config, sort_keys=True, default=_json_default).encode()).hexdigest()[:16]
 
@@ -375,14 +383,37 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
                     rec.append(row_from_sim(sim, time0=state["test_time0"], segment=k, axis=axis,
                                             targets=seg.targets(sim.stress)))
             info = state["segments"][-1]
-            ctl = segment_control(seg, info["scale"])
             sset = ServoSettings(**info["servo"])
-            sim.control(**ctl, servo=sset)
+            driven = not seg.is_stress_driven()
+            bias = state.setdefault("bias", {})
+            use_int = driven and integral > 0
+
+            def apply_control():
+                ctl = segment_control(seg, info["scale"])
+                if use_int:
+                    if seg.constant_p is not None:
+                        ctl["mean_stress"] = seg.constant_p - bias.get("p", 0.0)
+                    else:
+                        ctl["stress"] = {c: v - (bias.get(c, 0.0) if c[0] == c[1] else 0.0)
+                                         for c, v in ctl["stress"].items()}
+                sim.control(**ctl, servo=sset)
+
+            def update_bias():
+                st = sim.stress
+                if seg.constant_p is not None:
+                    pm = float(np.trace(st[:dim, :dim]) / dim)
+                    bias["p"] = bias.get("p", 0.0) + integral * (pm - seg.constant_p)
+                else:
+                    for c, v in seg.stress:
+                        if c[0] == c[1]:
+                            i = int(c[0]) - 1
+                            bias[c] = bias.get(c, 0.0) + integral * (st[i, i] - v)
+
+            apply_control()
             end = seg.end
             q = end.quantity
             start_v = state["seg_start"].get(q, 0.0)
             goal = end.goal(start_v if q != "time" else 0.0)
-            driven = not seg.is_stress_driven()
             if q in KERNEL_STRAINS:
                 kuntil = ("strain", q[1:], goal)
             elif not driven and q in STRESS_Q:
@@ -401,6 +432,9 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
                 row = row_from_sim(sim, time0=state["test_time0"], segment=k, axis=axis,
                                    targets=seg.targets(sim.stress))
                 rec.append(row)
+                if use_int:
+                    update_bias()
+                    apply_control()
                 if status == "stopped":
                     seg_done = True
                 elif kuntil is None or kuntil[0] != "strain":
@@ -432,6 +466,8 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
                 if len(rec) % checkpoint_every == 0 and not seg_done:
                     save_state()
             info["end_step"] = sim.step
+            info["final_bias"] = dict(bias)
+            state["bias"] = {}
             state["seg"] = k + 1
             state["seg_started"] = False
             save_state()

@@ -1,0 +1,105 @@
+"""Sample preparation: compaction to p0, mixtures, density control, save/load, same seed."""
+import numpy as np
+import pytest
+
+from dem.prepare import (prepare, mixture_radii, uniform_radii, densification_index, Sample,
+                         search_mu_prep, generate, make_law)
+
+
+def test_compaction_reaches_p0(sample3d, sample2d):
+    for s in (sample3d, sample2d):
+        d = s.dim
+        sig = np.diag(s.sim.stress)[:d]
+        assert np.max(np.abs(sig / 100e3 - 1)) < 0.005          # tol_stress
+        assert s.sim.unbalanced_force < 0.01
+        assert s.sim.law.mu == pytest.approx(0.5)                 # test friction switched on
+        assert np.max(np.abs(s.sim.strain())) < 1e-14            # reference marked
+
+
+def test_peri_triax_density(sample3d):
+    # frictionless compaction gives a dense packing (issue: φ ≈ 0.646-0.65, Z ≈ 6.0-6.3
+    # at N = 2000; 200 particles scatter more)
+    assert 0.62 < 1 - sample3d.sim.porosity < 0.67
+    assert 5.6 < sample3d.meta["Z0"] < 6.6
+
+
+def test_same_seed_same_sample():
+    a = prepare(60, dim=3, seed=11)
+    b = prepare(60, dim=3, seed=11)
+    c = prepare(60, dim=3, seed=12)
+    assert a.e0 == b.e0
+    assert np.array_equal(a.sim.positions, b.sim.positions)
+    assert a.e0 != c.e0
+
+
+def test_mu_prep_loosens():
+    dense = prepare(80, dim=3, seed=2, mu_prep=0.0)
+    loose = prepare(80, dim=3, seed=2, mu_prep=0.5)
+    assert loose.e0 > dense.e0 + 0.02
+    assert densification_index(dense.e0, loose.e0, dense.e0) == pytest.approx(1.0)
+    assert densification_index(loose.e0, loose.e0, dense.e0) == pytest.approx(0.0)
+
+
+def test_search_mu_prep_hits_target():
+    kw = dict(n=80, dim=3, seed=2)
+    dense = prepare(mu_prep=0.0, **kw)
+    target = dense.e0 + 0.04
+    s = search_mu_prep(target, tol=0.005, mu_max=0.5, **kw)
+    assert abs(s.e0 - target) <= 0.005
+    assert 0 < s.meta["mu_prep"] < 0.5
+    with pytest.raises(ValueError, match="below the densest"):
+        search_mu_prep(dense.e0 - 0.05, mu_max=0.5, **kw)
+
+
+def test_mixture_by_area_seed000():
+    r = mixture_radii(3600, (2.5e-3, 4.5e-3), (3, 2), by="area", dim=2)
+    assert len(r) == 3600
+    area_small = np.sum(r[r < 3e-3] ** 2) / np.sum(r ** 2)
+    assert area_small == pytest.approx(0.6, abs=1e-3)
+    rv = mixture_radii(1000, (1e-3, 2e-3), (1, 1), by="volume", dim=3)
+    assert np.sum(rv[rv < 1.5e-3] ** 3) / np.sum(rv ** 3) == pytest.approx(0.5, abs=0.01)
+
+
+@pytest.mark.parametrize("kw, word", [
+    (dict(radii=(1e-3, -1e-3), fractions=(1, 1)), "radii"),
+    (dict(radii=(1e-3, 2e-3), fractions=(1, 0)), "fractions"),
+    (dict(radii=(1e-3, 2e-3), fractions=(1,)), "equal length"),
+    (dict(radii=(1e-3,), fractions=(1,), by="mass"), "by must be"),
+])
+def test_mixture_bad_input(kw, word):
+    with pytest.raises(ValueError, match=word):
+        mixture_radii(10, **kw)
+
+
+@pytest.mark.parametrize("kw, word", [
+    (dict(p0=-1.0), "p0"), (dict(mu_prep=-0.1), "mu_prep"), (dict(mu=float("nan")), "mu"),
+    (dict(dim=4), "dim"), (dict(method="pluviation"), "method"),
+])
+def test_prepare_bad_input(kw, word):
+    with pytest.raises(ValueError, match=word):
+        prepare(20, **kw)
+
+
+def test_uniform_radii_range():
+    r = uniform_radii(500, (1e-3, 2e-3), seed=1)
+    assert r.min() >= 1e-3 and r.max() <= 2e-3
+    with pytest.raises(ValueError, match="radius_range"):
+        uniform_radii(5, (2e-3, 1e-3))
+
+
+def test_expansion_method_dense_2d(sample2d):
+    # seed 001: expansion then compaction; dense 2D packing e ≈ 0.2 with mu_prep = 0
+    assert 0.12 < sample2d.e0 < 0.28
+    p, cell = generate(50, dim=2, radius_range=(1e-4, 2e-4), method="expansion",
+                       law=make_law(1e9, 1e9, 0.0), stage_steps=200)
+    assert p.n == 50 and np.all(p.positions[:, 2] == 0)
+
+
+def test_sample_save_load_copy(sample3d, tmp_path):
+    f = sample3d.save(tmp_path / "s.npz")
+    b = Sample.load(f)
+    assert b.e0 == sample3d.e0 and b.meta["seed"] == 7
+    assert np.array_equal(b.sim.positions, sample3d.sim.positions)
+    c = sample3d.copy()
+    c.sim.run(10)
+    assert sample3d.sim.step != c.sim.step
