@@ -441,6 +441,65 @@ def contact_forces(lp, dt, p0, p1, pc, g, hs, o, r):
         r[R_CONTACT, q] = c
 
 
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def chunk_statistics(p0, p1, g, o, r, out):
+    """Sums over pairs p0..p1−1 of a chunk (after ``contact_forces``): out[0:9] = Σ f ⊗ l
+    (row major), then stored elastic energy, frictional and viscous dissipation, contacts,
+    Σ elastic normal force, Σ kn l_a⁴/|l|² for a = x, y, z (the packing's axial contact
+    stiffness times V) and sliding contacts.
+
+    Only these sums may be reassociated ("reassoc"), which lets LLVM vectorise them; the
+    order is still fixed by the code, so results stay bit-identical from run to run and
+    for any number of threads."""
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
+    eel = dfr = dvi = ncon = sfc = k0 = k1 = k2 = nslip = 0.0
+    for q in range(p1 - p0):
+        p = uint64(p0) + uint64(q)
+        lx = g[0, q]
+        ly = g[1, q]
+        lz = g[2, q]
+        fx = o[0, p]
+        fy = o[1, p]
+        fz = o[2, p]
+        s0 += fx * lx
+        s1 += fx * ly
+        s2 += fx * lz
+        s3 += fy * lx
+        s4 += fy * ly
+        s5 += fy * lz
+        s6 += fz * lx
+        s7 += fz * ly
+        s8 += fz * lz
+        eel += r[R_EEL, q]
+        dfr += r[R_DFRIC, q]
+        dvi += r[R_DVISC, q]
+        ncon += r[R_CONTACT, q]
+        sfc += r[R_FNE, q]
+        kd = r[R_KD, q]
+        k0 += kd * (lx * lx) * (lx * lx)
+        k1 += kd * (ly * ly) * (ly * ly)
+        k2 += kd * (lz * lz) * (lz * lz)
+        nslip += r[R_SLIP, q]
+    out[0] = s0
+    out[1] = s1
+    out[2] = s2
+    out[3] = s3
+    out[4] = s4
+    out[5] = s5
+    out[6] = s6
+    out[7] = s7
+    out[8] = s8
+    out[9] = eel
+    out[10] = dfr
+    out[11] = dvi
+    out[12] = ncon
+    out[13] = sfc
+    out[14] = k0
+    out[15] = k1
+    out[16] = k2
+    out[17] = nslip
+
+
 @njit(cache=True, error_model="numpy")
 def rolling_moments(lp, dt, p0, p1, pc, g, hs, o, r):
     """Elastic–perfectly-plastic rolling resistance of pairs p0..p1−1 (after

@@ -27,8 +27,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from .contact import (contact_forces, rolling_moments, pair_constants, LAW_MU_R, R_EEL,
-                      R_DFRIC, R_DVISC, R_KD, R_SLIP, R_FNE, R_CONTACT)
+from .contact import contact_forces, rolling_moments, pair_constants, chunk_statistics, LAW_MU_R
 from .neighbors import (PR, PV, PM, PW, PI, build_pairs, build_adjacency, image_shifts,
                         inverse3, wrap_positions)
 
@@ -249,55 +248,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
             contact_forces(lp, dt, p0, p1, pc, g, hs, o, r)
             if rolling:
                 rolling_moments(lp, dt, p0, p1, pc, g, hs, o, r)
-            s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
-            eel = dfr = dvi = ncon = sfc = k0 = k1 = k2 = nslip = 0.0
-            for p in range(p0, p1):
-                q = p - p0
-                lx = g[0, q]
-                ly = g[1, q]
-                lz = g[2, q]
-                fx = o[0, p]
-                fy = o[1, p]
-                fz = o[2, p]
-                s0 += fx * lx
-                s1 += fx * ly
-                s2 += fx * lz
-                s3 += fy * lx
-                s4 += fy * ly
-                s5 += fy * lz
-                s6 += fz * lx
-                s7 += fz * ly
-                s8 += fz * lz
-                eel += r[R_EEL, q]
-                dfr += r[R_DFRIC, q]
-                dvi += r[R_DVISC, q]
-                ncon += r[R_CONTACT, q]
-                sfc += r[R_FNE, q]
-                # axial stiffness of the packing: kn n_a^2 l_a^2 = (kn / |l|^2) l_a^4
-                kd = r[R_KD, q]
-                k0 += kd * (lx * lx) * (lx * lx)
-                k1 += kd * (ly * ly) * (ly * ly)
-                k2 += kd * (lz * lz) * (lz * lz)
-                nslip += r[R_SLIP, q]
-            loc = cacc[c]
-            loc[0] = s0
-            loc[1] = s1
-            loc[2] = s2
-            loc[3] = s3
-            loc[4] = s4
-            loc[5] = s5
-            loc[6] = s6
-            loc[7] = s7
-            loc[8] = s8
-            loc[9] = eel
-            loc[10] = dfr
-            loc[11] = dvi
-            loc[12] = ncon
-            loc[13] = sfc
-            loc[14] = k0
-            loc[15] = k1
-            loc[16] = k2
-            loc[17] = nslip
+            chunk_statistics(p0, p1, g, o, r, cacc[c])
         tot = np.zeros(NACC)
         for c in range(nchunk):
             for q in range(NACC):
