@@ -22,6 +22,7 @@ Status codes returned: 0 done, 1 pair capacity exceeded (grow and call again),
 from __future__ import annotations
 
 import math
+import types
 
 import numba
 import numpy as np
@@ -165,7 +166,11 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
     lmax = 2.0 * rmax + skin
     rolling = lp[LAW_MU_R] > 0.0
     nchunk_part = (n + PART_CHUNK - 1) // PART_CHUNK
-    cpart = np.zeros((nchunk_part, 8))
+    # scratch allocated once per call: an np.zeros inside the step loop would become a
+    # parallel region of its own, each costing a thread wake-up
+    cpart = np.empty((nchunk_part, 8))
+    cacc_all = np.empty((new_ij.shape[0] // PAIR_CHUNK + 1, NACC))
+    tot = np.empty(NACC)
     for step in range(nsteps):
         # ---- neighbour list -------------------------------------------------------
         inverse3(hbuild, hb_inv)
@@ -215,7 +220,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
 
         # ---- pair forces ------------------------------------------------------------
         nchunk = (npairs + PAIR_CHUNK - 1) // PAIR_CHUNK
-        cacc = np.zeros((nchunk, NACC))
+        cacc = cacc_all[:nchunk]
         l00, l01, l02 = lgrad[0, 0], lgrad[0, 1], lgrad[0, 2]
         l10, l11, l12 = lgrad[1, 0], lgrad[1, 1], lgrad[1, 2]
         l20, l21, l22 = lgrad[2, 0], lgrad[2, 1], lgrad[2, 2]
@@ -249,7 +254,8 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
             if rolling:
                 rolling_moments(lp, dt, p0, p1, pc, g, hs, o, r)
             chunk_statistics(p0, p1, g, o, r, cacc[c])
-        tot = np.zeros(NACC)
+        for q in range(NACC):
+            tot[q] = 0.0
         for c in range(nchunk):
             for q in range(NACC):
                 tot[q] += cacc[c, q]
@@ -399,7 +405,17 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
     return 0
 
 
+def _renamed(f, name):
+    # Numba's on-disk cache is keyed by the function's qualified name, not by its
+    # compilation flags: each compilation needs a function object of its own name
+    g = types.FunctionType(f.__code__, f.__globals__, name, f.__defaults__, f.__closure__)
+    g.__qualname__ = name
+    return g
+
+
 # One source, two compilations: the serial one avoids waking threads for small systems
 # or single-thread runs; both give bit-identical results (the chunking is the same).
-advance_parallel = njit(parallel=True, cache=True, error_model="numpy")(_advance)
-advance_serial = njit(parallel=False, cache=True, error_model="numpy")(_advance)
+advance_parallel = njit(parallel=True, cache=True, error_model="numpy")(
+    _renamed(_advance, "advance_parallel"))
+advance_serial = njit(parallel=False, cache=True, error_model="numpy")(
+    _renamed(_advance, "advance_serial"))
