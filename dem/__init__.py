@@ -9,7 +9,9 @@ from .contact import (ContactLaw, LinearNormal, HertzNormal, CoulombTangential,
                       MindlinTangential, RollingResistance)
 from .engine import Simulation, ServoSettings, critical_time_step
 from .network import ContactNetwork
+from .prepare import Sample
+from .run import run  # dem.run(sample, path, ...); the module stays importable as dem.run
 
 __all__ = ["Particles", "box", "ContactLaw", "LinearNormal", "HertzNormal",
            "CoulombTangential", "MindlinTangential", "RollingResistance", "Simulation",
-           "ServoSettings", "critical_time_step", "ContactNetwork"]
+           "ServoSettings", "critical_time_step", "ContactNetwork", "Sample", "run"]

@@ -267,7 +267,7 @@ class Simulation:
         """Advance up to ``steps`` steps. Returns "done", "stopped" (``until`` met).
 
         until : None; ("strain", component, value) stop when the compression-positive
-            logarithmic normal strain (measured from the last ``mark_reference``) of a
+            normal strain −ln F_aa (F = H H_ref⁻¹, reference set by ``mark_reference``) of a
             normal component, or the engineering shear strain of a shear component,
             reaches ``value``; or ("equilibrium", tol_stress, tol_unbalanced): every
             stress-controlled normal component within tol_stress × p* of its target and
@@ -350,7 +350,8 @@ class Simulation:
             ia, ib = self._component(name)
             value = float(value)
             if ia == ib:
-                cur = self.strain()[ia, ia]
+                f = self._a["h"] @ np.linalg.inv(self._a["hstart"])
+                cur = -math.log(f[ia, ia])
                 sp[K.S_STOPMODE] = K.STOP_NORMAL_STRAIN
             else:
                 # engineering shear strain, compression positive: γ = −F[a, b]

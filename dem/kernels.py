@@ -128,13 +128,7 @@ def _stop_reached(acc, h, h0, mode, tg, spar, dim):
     sm = int(spar[S_STOPMODE])
     if sm == STOP_NONE:
         return False
-    if sm == STOP_NORMAL_STRAIN:
-        a = int(spar[S_STOPA])
-        l = math.sqrt(h[0, a] ** 2 + h[1, a] ** 2 + h[2, a] ** 2)
-        l0 = math.sqrt(h0[0, a] ** 2 + h0[1, a] ** 2 + h0[2, a] ** 2)
-        eps = -math.log(l / l0)
-        return (eps - spar[S_STOPVAL]) * spar[S_STOPDIR] >= 0.0
-    if sm == STOP_SHEAR_STRAIN:
+    if sm == STOP_NORMAL_STRAIN or sm == STOP_SHEAR_STRAIN:
         a = int(spar[S_STOPA])
         b = int(spar[S_STOPB])
         h0i = np.empty((3, 3))
@@ -142,7 +136,10 @@ def _stop_reached(acc, h, h0, mode, tg, spar, dim):
         f = 0.0
         for k in range(3):
             f += h[a, k] * h0i[k, b]
-        return (f - spar[S_STOPVAL]) * spar[S_STOPDIR] >= 0.0
+        # normal: −ln F_aa (F = H H0⁻¹ stays upper triangular, so this is exactly the
+        # integral of the prescribed rate, also under simple shear); shear: F_ab
+        v = -math.log(f) if sm == STOP_NORMAL_STRAIN else f
+        return (v - spar[S_STOPVAL]) * spar[S_STOPDIR] >= 0.0
     # equilibrium of the stress-controlled components and small unbalanced force
     pt = spar[S_PTARGET]
     for a in range(dim):
