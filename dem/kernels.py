@@ -58,6 +58,17 @@ NACC = 20  # per-chunk partial sums
 
 
 @njit(cache=True, error_model="numpy")
+def _leapfrog(f, v, im_dt, damp):
+    """One velocity component: Cundall local damping (a fraction ``damp`` of |f| against
+    the mid-step velocity estimate), the leapfrog update, and the terms of the energy
+    audit: v·v_new (kinetic energy ½ m v_{n−½}·v_{n+½}, times 2/m) and the damping work
+    −f_d (v + v_new) (times 2/dt)."""
+    fd = -damp * abs(f) * math.copysign(1.0, v + 0.5 * f * im_dt)
+    vn = v + (f + fd) * im_dt
+    return vn, v * vn, -fd * (v + vn)
+
+
+@njit(cache=True, error_model="numpy")
 def _servo(acc, h, h0, lgrad, mode, target, rate, spar, dim, dt):
     """Velocity gradient for the next step from the current stress and the control mode."""
     vol = acc[A_VOL]
@@ -320,40 +331,43 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
                 frc[i, 4] = ty
                 frc[i, 5] = tz
                 sumf += math.sqrt(fx * fx + fy * fy + fz * fz)
-                im = inv[i, 0]
-                ii = inv[i, 1]
+                imdt = inv[i, 0] * dt
+                iidt = inv[i, 1] * dt
                 m = pdat[i, PM]
                 mi = pdat[i, PI]
                 x0 = pdat[i, 0]
                 x1 = pdat[i, 1]
                 x2 = pdat[i, 2]
-                d2 = 0.0
-                for a in range(3):
-                    # Cundall local damping opposes the velocity with a fraction of |F|
-                    f = frc[i, a]
-                    v = pdat[i, PV + a]
-                    fd = -damp * abs(f) * math.copysign(1.0, v + 0.5 * f * im * dt)
-                    vn = v + (f + fd) * im * dt
-                    ket += 0.5 * m * v * vn
-                    dd -= fd * 0.5 * (v + vn) * dt
-                    pdat[i, PV + a] = vn
-                    disp[i, a] += vn * dt
-                    d2 += disp[i, a] * disp[i, a]
-                    t = frc[i, 3 + a]
-                    w0 = pdat[i, PW + a]
-                    td = -damp * abs(t) * math.copysign(1.0, w0 + 0.5 * t * ii * dt)
-                    wn = w0 + (t + td) * ii * dt
-                    ker += 0.5 * mi * w0 * wn
-                    dd -= td * 0.5 * (w0 + wn) * dt
-                    pdat[i, PW + a] = wn
-                pdat[i, 0] = x0 + (l00 * x0 + l01 * x1 + l02 * x2) * dt + pdat[i, PV] * dt
-                pdat[i, 1] = x1 + (l10 * x0 + l11 * x1 + l12 * x2) * dt + pdat[i, PV + 1] * dt
-                pdat[i, 2] = x2 + (l20 * x0 + l21 * x1 + l22 * x2) * dt + pdat[i, PV + 2] * dt
+                vx, kx, dx = _leapfrog(fx, pdat[i, PV], imdt, damp)
+                vy, ky, dy = _leapfrog(fy, pdat[i, PV + 1], imdt, damp)
+                vz, kz, dz = _leapfrog(fz, pdat[i, PV + 2], imdt, damp)
+                wx, rx, ex = _leapfrog(tx, pdat[i, PW], iidt, damp)
+                wy, ry, ey = _leapfrog(ty, pdat[i, PW + 1], iidt, damp)
+                wz, rz, ez = _leapfrog(tz, pdat[i, PW + 2], iidt, damp)
+                ket += m * (kx + ky + kz)
+                ker += mi * (rx + ry + rz)
+                dd += dx + dy + dz + ex + ey + ez
+                pdat[i, PV] = vx
+                pdat[i, PV + 1] = vy
+                pdat[i, PV + 2] = vz
+                pdat[i, PW] = wx
+                pdat[i, PW + 1] = wy
+                pdat[i, PW + 2] = wz
+                ux = disp[i, 0] + vx * dt
+                uy = disp[i, 1] + vy * dt
+                uz = disp[i, 2] + vz * dt
+                disp[i, 0] = ux
+                disp[i, 1] = uy
+                disp[i, 2] = uz
+                d2 = ux * ux + uy * uy + uz * uz
+                pdat[i, 0] = x0 + ((l00 * x0 + l01 * x1 + l02 * x2) + vx) * dt
+                pdat[i, 1] = x1 + ((l10 * x0 + l11 * x1 + l12 * x2) + vy) * dt
+                pdat[i, 2] = x2 + ((l20 * x0 + l21 * x1 + l22 * x2) + vz) * dt
                 if d2 > dmax:
                     dmax = d2
-            cpart[c, 0] = ket
-            cpart[c, 1] = ker
-            cpart[c, 2] = dd
+            cpart[c, 0] = 0.5 * ket
+            cpart[c, 1] = 0.5 * ker
+            cpart[c, 2] = 0.5 * dt * dd
             cpart[c, 3] = sumf
             cpart[c, 4] = dmax
         ket = 0.0
