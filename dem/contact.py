@@ -240,59 +240,27 @@ class ContactLaw:
 
 
 # Per-pair data is structure-of-arrays (row = quantity, column = pair) so that the force
-# loop vectorises. Persistent rows: pair constants ``pc`` (set when the list is built),
-# history ``hs`` and the force outputs ``o`` read by the per-particle reduction. The
-# gathered inputs ``g`` and the statistics ``r`` live only in a per-thread chunk scratch.
-PC_RI, PC_RJ, PC_RSTAR, PC_MSTAR, PC_KN, PC_KS, PC_INVKS, PC_CN, PC_CT = range(9)
-PC_ROWS = 9
+# loop vectorises. Persistent rows: the history ``hs`` and the force outputs ``o`` read by
+# the per-particle reduction. The gathered inputs ``g`` and the statistics ``r`` live only
+# in a per-thread chunk scratch; radii and masses are gathered with the positions (same
+# cache lines), which is cheaper than keeping per-pair constants in memory.
 HIST_ROWS = 9                      # shear force, rolling moment, viscous force (on j)
 O_ROWS = 9                         # force on j (0:3), torque on i (3:6), torque on j (6:9)
-G_ROWS = 12                        # l (0:3), v_j − v_i incl. affine (3:6), w_i (6:9), w_j (9:12)
+G_ROWS = 15                        # l (0:3), v_j − v_i incl. affine (3:6), w_i (6:9),
+G_RI, G_RJ, G_MSTAR = 12, 13, 14   # w_j (9:12), r_i, r_j, m* = m_i m_j/(m_i + m_j)
 R_EEL, R_DFRIC, R_DVISC, R_KD, R_SLIP, R_FNE, R_CONTACT = range(7)
 R_ROWS = 7
-# law entries that the pair constants depend on (a change forces a list rebuild)
-PAIR_CONSTANT_LAW_FIELDS = (LAW_HERTZ, LAW_KN, LAW_KN_PER_R, LAW_KS, LAW_KS_PER_R, LAW_ZETA_N, LAW_ZETA_T)
 
 
 @njit(cache=True, error_model="numpy")
-def pair_constants(lp, pdat, pij, p0, p1, pc):
-    """Radii, R* = r_i r_j/(r_i + r_j), m* and — for the linear law — kn, ks, 1/ks and the
-    dashpot coefficients c = 2ζ√(m* k) of pairs p0..p1−1 (pdat layout of ``neighbors``)."""
-    hertz = lp[LAW_HERTZ] > 0.0
-    for p in range(p0, p1):
-        i = pij[p, 0]
-        j = pij[p, 1]
-        ri = pdat[i, 3]
-        rj = pdat[j, 3]
-        mi = pdat[i, 7]
-        mj = pdat[j, 7]
-        rstar = ri * rj / (ri + rj)
-        mstar = mi * mj / (mi + mj)
-        pc[PC_RI, p] = ri
-        pc[PC_RJ, p] = rj
-        pc[PC_RSTAR, p] = rstar
-        pc[PC_MSTAR, p] = mstar
-        if hertz:
-            kn = ks = 0.0
-        else:
-            kn = lp[LAW_KN] + lp[LAW_KN_PER_R] * 2.0 * rstar
-            ks = lp[LAW_KS] + lp[LAW_KS_PER_R] * 2.0 * rstar
-        pc[PC_KN, p] = kn
-        pc[PC_KS, p] = ks
-        pc[PC_INVKS, p] = 1.0 / ks if ks > 0.0 else 0.0
-        pc[PC_CN, p] = 2.0 * lp[LAW_ZETA_N] * math.sqrt(mstar * kn)
-        pc[PC_CT, p] = 2.0 * lp[LAW_ZETA_T] * math.sqrt(mstar * ks)
-
-
-@njit(cache=True, error_model="numpy")
-def contact_forces(lp, dt, p0, p1, pc, g, hs, o, r):
+def contact_forces(lp, dt, p0, p1, g, hs, o, r):
     """Forces of pairs p0..p1−1, branch-free so that LLVM vectorises the loop (the law
     switches are loop-invariant and get unswitched).
 
-    lp: the packed law as a tuple (``tuple(law.to_array())``); pc: pair constants (rows
-    ``PC_*``); g: chunk scratch (column p − p0) with the branch vector l = x_j − x_i (m), the
-    relative velocity v_j − v_i including the affine part L·l (m/s) and the angular
-    velocities of i and j (rad/s); hs: history (shear force on j, rolling moment on j,
+    lp: the packed law as a tuple (``tuple(law.to_array())``); g: chunk scratch (column
+    p − p0, rows ``G_*``) with the branch vector l = x_j − x_i (m), the relative velocity
+    v_j − v_i including the affine part L·l (m/s), the angular velocities of i and j
+    (rad/s), the radii (m) and, with dashpots, m* (kg); hs: history (shear force on j, rolling moment on j,
     viscous force on j of the previous step), updated in place; o: force on j, torques on i
     and j; r: chunk scratch for the statistics (rows ``R_*``): stored elastic energy,
     frictional and viscous dissipation of this step, kn/|l|², sliding flag, elastic normal
@@ -300,13 +268,17 @@ def contact_forces(lp, dt, p0, p1, pc, g, hs, o, r):
     """
     hertz = lp[LAW_HERTZ] > 0.0
     damped = lp[LAW_ZETA_N] > 0.0 or lp[LAW_ZETA_T] > 0.0
+    kn0, knr, ks0, ksr = lp[LAW_KN], lp[LAW_KN_PER_R], lp[LAW_KS], lp[LAW_KS_PER_R]
+    per_radius = knr != 0.0 or ksr != 0.0
+    inv_ks0 = 1.0 / ks0 if ks0 > 0.0 else 0.0
     estar, gstar, mu = lp[LAW_ESTAR], lp[LAW_GSTAR], lp[LAW_MU]
     zeta_n, zeta_t = lp[LAW_ZETA_N], lp[LAW_ZETA_T]
+    # the law switches are loop-invariant: LLVM unswitches them into separate loops
     # an unsigned index spares Numba's negative-index wraparound, which blocks vectorising
     for q in range(p1 - p0):
         p = uint64(p0) + uint64(q)
-        ri = pc[PC_RI, p]
-        rj = pc[PC_RJ, p]
+        ri = g[G_RI, q]
+        rj = g[G_RJ, q]
         lx = g[0, q]
         ly = g[1, q]
         lz = g[2, q]
@@ -339,26 +311,31 @@ def contact_forces(lp, dt, p0, p1, pc, g, hs, o, r):
         vty = vy - vn * ny
         vtz = vz - vn * nz
         if hertz:
-            sq = math.sqrt(pc[PC_RSTAR, p] * delta)
+            sq = math.sqrt(ri * rj / rsum * delta)
             kn = 2.0 * estar * sq
             ks = 8.0 * gstar * sq
             inv_ks = 1.0 / max(ks, 1e-300)
             fne = (2.0 / 3.0) * kn * delta
             e_n = 0.4 * fne * delta
-            cn = 0.0
-            ct0 = 0.0
-            if damped:
-                mstar = pc[PC_MSTAR, p]
-                cn = 2.0 * zeta_n * math.sqrt(mstar * kn)
-                ct0 = 2.0 * zeta_t * math.sqrt(mstar * ks)
-        else:
-            kn = pc[PC_KN, p]
-            ks = pc[PC_KS, p]
-            inv_ks = pc[PC_INVKS, p]
+        elif per_radius:
+            reff = 2.0 * ri * rj / rsum
+            kn = kn0 + knr * reff
+            ks = ks0 + ksr * reff
+            inv_ks = 1.0 / ks
             fne = kn * delta
             e_n = 0.5 * fne * delta
-            cn = pc[PC_CN, p]
-            ct0 = pc[PC_CT, p]
+        else:
+            kn = kn0
+            ks = ks0
+            inv_ks = inv_ks0
+            fne = kn * delta
+            e_n = 0.5 * fne * delta
+        cn = 0.0
+        ct0 = 0.0
+        if damped:
+            mstar = g[G_MSTAR, q]
+            cn = 2.0 * zeta_n * math.sqrt(mstar * kn)
+            ct0 = 2.0 * zeta_t * math.sqrt(mstar * ks)
 
         # carry the stored shear force into the current tangent plane keeping its
         # magnitude, spin it with the pair about the normal, then add the increment
@@ -501,12 +478,12 @@ def chunk_statistics(p0, p1, g, o, r, out):
 
 
 @njit(cache=True, error_model="numpy")
-def rolling_moments(lp, dt, p0, p1, pc, g, hs, o, r):
+def rolling_moments(lp, dt, p0, p1, g, hs, o, r):
     """Elastic–perfectly-plastic rolling resistance of pairs p0..p1−1 (after
     ``contact_forces``; same arrays): adds the moment on j to the torques, its stored energy
     and its slip dissipation (exact for the incremental spring, as for sliding)."""
     mu_r, kr_f, hertz = lp[LAW_MU_R], lp[LAW_KR], lp[LAW_HERTZ] > 0.0
-    gstar = lp[LAW_GSTAR]
+    gstar, ks0, ksr = lp[LAW_GSTAR], lp[LAW_KS], lp[LAW_KS_PER_R]
     for q in range(p1 - p0):
         p = uint64(p0) + uint64(q)
         lx = g[0, q]
@@ -516,14 +493,16 @@ def rolling_moments(lp, dt, p0, p1, pc, g, hs, o, r):
         nx = lx / d
         ny = ly / d
         nz = lz / d
-        rstar = pc[PC_RSTAR, p]
+        ri = g[G_RI, q]
+        rj = g[G_RJ, q]
+        rstar = ri * rj / (ri + rj)
         fne = r[R_FNE, q]
         c = r[R_CONTACT, q]
         if hertz:
-            delta = max(pc[PC_RI, p] + pc[PC_RJ, p] - d, 0.0)
+            delta = max(ri + rj - d, 0.0)
             ks = 8.0 * gstar * math.sqrt(rstar * delta)
         else:
-            ks = pc[PC_KS, p]
+            ks = ks0 + ksr * 2.0 * rstar
         kr = max(kr_f * ks * rstar * rstar, 1e-300)
         mx = hs[3, p]
         my = hs[4, p]

@@ -25,8 +25,7 @@ import numba
 from . import kernels as K
 from .bodies import Particles
 from .cell import validate as _validate_cell, volume as _volume, log_strain, engineering_strain
-from .contact import (ContactLaw, LAW_ZETA_N, LAW_ZETA_T, O_ROWS, HIST_ROWS, PC_ROWS, G_ROWS,
-                      R_ROWS, PAIR_CONSTANT_LAW_FIELDS)
+from .contact import ContactLaw, LAW_ZETA_N, LAW_ZETA_T, O_ROWS, HIST_ROWS, G_ROWS, R_ROWS
 from .network import ContactNetwork
 from .neighbors import PCOLS, PR, PV, PM, PW, PI, spatial_order
 
@@ -168,7 +167,7 @@ class Simulation:
     @staticmethod
     def _pair_arrays(cap):
         # per-pair rows are structure-of-arrays (row = quantity, column = pair)
-        return dict(pij=np.zeros((cap, 3), np.int32), pc=np.zeros((PC_ROWS, cap)),
+        return dict(pij=np.zeros((cap, 3), np.int32),
                     hs=np.zeros((HIST_ROWS, cap)), o=np.zeros((O_ROWS, cap)),
                     adj=np.zeros(cap, np.int32), new_ij=np.zeros((cap, 3), np.int32))
 
@@ -178,7 +177,7 @@ class Simulation:
         new = self._pair_arrays(cap)
         npairs = int(a["acc"][K.A_NPAIRS])
         new["pij"][:npairs] = a["pij"][:npairs]
-        for k in ("pc", "hs", "o"):
+        for k in ("hs", "o"):
             new[k][:, :npairs] = a[k][:, :npairs]
         new["adj"][:npairs] = a["adj"][:npairs]
         a.update(new)
@@ -283,11 +282,6 @@ class Simulation:
         if self.threads is not None:
             numba.set_num_threads(self.threads)
         lp = tuple(self.law.to_array())
-        built = tuple(lp[i] for i in PAIR_CONSTANT_LAW_FIELDS)
-        if built != getattr(self, "_law_built", None):
-            # pair constants (stiffnesses, dashpots) are set when the list is built
-            a["acc"][K.A_REBUILD] = max(a["acc"][K.A_REBUILD], 1.0)
-            self._law_built = built
         nt = numba.config.NUMBA_NUM_THREADS
         if getattr(self, "_scratch_g", None) is None or self._scratch_g.shape[0] != nt:
             self._scratch_g = np.empty((nt, G_ROWS, K.PAIR_CHUNK))
@@ -311,7 +305,7 @@ class Simulation:
                 before = int(a["acc"][K.A_STEP])
                 code = kernel(nstep, self.dim, self.dt, self.skin, self.local_damping,
                                  lp, a["pdat"], a["inv"], a["frc"], a["disp"],
-                                 a["pij"], a["pc"], a["hs"], a["o"], a["adj"],
+                                 a["pij"], a["hs"], a["o"], a["adj"],
                                  a["pair_off"], a["adj_off"], a["new_ij"], a["new_off"],
                                  self._scratch_g, self._scratch_r,
                                  a["h"], a["hstart"], a["hbuild"], a["lgrad"], a["mode"],
@@ -532,7 +526,6 @@ class Simulation:
         meta = {"dim": self.dim, "dt": self.dt, "dt_critical": self.dt_critical, "skin": self.skin,
                 "local_damping": self.local_damping, "threads": self.threads,
                 "servo": asdict(self.servo), "law": self.law.to_dict(),
-                "law_built": list(getattr(self, "_law_built", None) or []),
                 "wall_time": self.wall_time}
         p = self.particles
         tmp = path.with_name(path.name + ".tmp.npz")
@@ -566,6 +559,5 @@ class Simulation:
         sim.threads = meta["threads"]
         sim.servo = ServoSettings(**meta["servo"])
         sim.wall_time = meta["wall_time"]
-        sim._law_built = tuple(meta["law_built"]) or None
         sim._a = arrays
         return sim

@@ -28,7 +28,8 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from .contact import contact_forces, rolling_moments, pair_constants, chunk_statistics, LAW_MU_R
+from .contact import (contact_forces, rolling_moments, chunk_statistics, LAW_MU_R, LAW_ZETA_N,
+                      LAW_ZETA_T, G_RI, G_RJ, G_MSTAR)
 from .neighbors import (PR, PV, PM, PW, PI, build_pairs, build_adjacency, image_shifts,
                         inverse3, wrap_positions)
 
@@ -162,7 +163,7 @@ def _stop_reached(acc, h, h0, mode, tg, spar, dim):
 
 def _advance(nsteps, dim, dt, skin, damp, lp,
             pdat, inv, frc, disp,
-            pij, pc, hs, o, adj, pair_off, adj_off, new_ij, new_off, gs, rs,
+            pij, hs, o, adj, pair_off, adj_off, new_ij, new_off, gs, rs,
             h, h0, hbuild, lgrad, mode, target, rate, spar, acc):
     n = pdat.shape[0]
     table = np.empty((27, 3))
@@ -173,6 +174,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
         rmax = max(rmax, pdat[i, PR])
     lmax = 2.0 * rmax + skin
     rolling = lp[LAW_MU_R] > 0.0
+    damped = lp[LAW_ZETA_N] > 0.0 or lp[LAW_ZETA_T] > 0.0
     nchunk_part = (n + PART_CHUNK - 1) // PART_CHUNK
     # scratch allocated once per call: an np.zeros inside the step loop would become a
     # parallel region of its own, each costing a thread wake-up
@@ -208,7 +210,6 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
                     pij[p, q] = new_ij[p, q]
                 for q in range(hs.shape[0]):
                     hs[q, p] = scratch[q, p]
-            pair_constants(lp, pdat, pij, 0, cnt, pc)
             for i in range(n + 1):
                 pair_off[i] = new_off[i]
             build_adjacency(pij, cnt, n, adj_off, adj)
@@ -258,9 +259,13 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
                 g[9, q] = pdat[j, PW]
                 g[10, q] = pdat[j, PW + 1]
                 g[11, q] = pdat[j, PW + 2]
-            contact_forces(lp, dt, p0, p1, pc, g, hs, o, r)
+                g[G_RI, q] = pdat[i, PR]
+                g[G_RJ, q] = pdat[j, PR]
+                if damped:
+                    g[G_MSTAR, q] = pdat[i, PM] * pdat[j, PM] / (pdat[i, PM] + pdat[j, PM])
+            contact_forces(lp, dt, p0, p1, g, hs, o, r)
             if rolling:
-                rolling_moments(lp, dt, p0, p1, pc, g, hs, o, r)
+                rolling_moments(lp, dt, p0, p1, g, hs, o, r)
             chunk_statistics(p0, p1, g, o, r, cacc[c])
         for q in range(NACC):
             tot[q] = 0.0
