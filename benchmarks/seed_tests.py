@@ -1,0 +1,353 @@
+"""Reproduce the seeds' element tests on the grainlaw DEM (issue 3, item 6).
+
+    NUMBA_NUM_THREADS=1 python benchmarks/seed_tests.py --study 004|002|001|000|003 [--n N]
+
+Each study writes under ``benchmarks/out/seeds/<study>/``: prepared samples, one directory
+per run (result files, checkpoints and contact-network ``snapshots/``; an interrupted study
+resumes, a finished run is read back), ``summary.json`` and figures (PNG).
+
+* 004: one dense sample (μ_prep = 0, 100 kPa) sheared along TC, AE, PSC and MSC to 30 %.
+* 002: loose (μ_prep = 1), medium (μ_prep = 0.1) and dense (μ_prep = 0) samples at
+  100, 200, 400, 800 kPa, AC and AE to 60 % axial strain (spheres, not clumps); CSL fit
+  e_c = Γ − λ (p/p_a)^ξ with ξ = 0.7 (the paper's value), M from q = M p.
+* 001: 2D (seed 001 scene: radii 0.13–0.33 mm, kn = ks = 1e9 N/m, radius expansion)
+  constant-volume tests at 100, 200, 500, 1000 kPa (μ_prep = 0.2) and drained tests at
+  500 kPa for μ_prep = 0, 0.2, 1.
+* 000: 2D, 5 and 9 mm disks 3:2 by area, kn = 9e9, ks = 3e8 N/m, μ = tan 16°, ρ = 2700,
+  dense; from 50 kPa: isotropic to 400 kPa, K0 to σ_axial = 400 kPa, constant p = 50 kPa
+  and constant σ3 = 50 kPa to 15 % axial strain.
+* 003: simple shear at σv = 200, 400, 600 kPa (dense spheres) to γ = 0.4.
+
+All shearing at inertia number I = 1e-3 (the chosen default, benchmarks/quasistatic.py).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent / "out" / "seeds"
+PA = 101.325e3
+
+
+def _fig(w=11, h=4):
+    from matplotlib.figure import Figure
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    f = Figure(figsize=(w, h))
+    FigureCanvasAgg(f)
+    return f
+
+
+def sample(root, name, **kw):
+    from dem.prepare import prepare, Sample
+    f = root / "samples" / f"{name}.npz"
+    if f.exists():
+        return Sample.load(f)
+    t = time.perf_counter()
+    s = prepare(**kw)
+    s.meta["prep_wall_s"] = time.perf_counter() - t
+    f.parent.mkdir(parents=True, exist_ok=True)
+    s.save(f)
+    print(f"sample {name}: e0 {s.e0:.4f}  {s.meta['prep_wall_s']:.1f} s", file=sys.stderr, flush=True)
+    return s
+
+
+def go(root, name, s, path, **kw):
+    from dem.run import run
+    t = time.perf_counter()
+    kw.setdefault("inertia", 1e-3)
+    r = run(s, path, out=root / name, label=name, **kw)
+    print(f"run {name}: {time.perf_counter() - t:.1f} s, {r.meta['steps']} steps", file=sys.stderr,
+          flush=True)
+    return r
+
+
+def macro(r, window=0.05, x=None):
+    """Peak and critical-state measures; critical state = mean over the last ``window`` of
+    the test strain x (default |axial strain|)."""
+    x = np.abs(np.asarray(r.axial_strain if x is None else x))
+    eta = np.asarray(r.eta)
+    k = int(np.argmax(eta))
+    cs = x >= x.max() - window - 1e-12
+    return dict(e0=float(r.e[0]), peak=float(eta[k]), strain_at_peak=float(x[k]),
+                eta_cs=float(eta[cs].mean()), eta_cs_std=float(eta[cs].std()),
+                e_cs=float(np.mean(r.e[cs])), p_cs=float(np.mean(r.p[cs])),
+                q_cs=float(np.mean(r.q[cs])), ev_end=float(r.ev[-1]),
+                ev_min=float(np.min(r.ev)), ev_max=float(np.max(r.ev)),
+                Z_cs=float(np.mean(r.Z[cs])), strain_end=float(x.max()),
+                de_last5=float(r.e[-1] - r.e[cs][0]))
+
+
+def save_summary(root, d):
+    (root / "summary.json").write_text(json.dumps(d, indent=1, default=float))
+    print(json.dumps(d, default=float)[:4000])
+
+
+# --------------------------------------------------------------------------- 004
+SNAP_SMALL = (0, 0.001, 0.002, 0.004, 0.007, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1,
+              0.15, 0.2, 0.25, 0.3)
+
+
+def study_004(n, root):
+    from constitutive import paths as P
+    s = sample(root, f"dense_n{n}", n=n, dim=3, p0=100e3, mu_prep=0.0, mu=0.5, seed=4)
+    paths = dict(TC=P.triaxial_compression(100e3, 0.3), AE=P.axial_extension(100e3, 0.3),
+                 PSC=P.plane_strain(100e3, 0.3), MSC=P.constant_p(100e3, 0.3))
+    res, out = {}, {}
+    for k, pth in paths.items():
+        res[k] = go(root, k, s, pth, record_every=0.001, snapshots=SNAP_SMALL)
+        out[k] = macro(res[k])
+        out[k]["Zs_max"] = float(np.max(res[k].Zs))
+        out[k]["Z_min"] = float(np.min(res[k].Z))
+        out[k]["q13_peak_kPa"] = float(np.max(np.abs(res[k].stress[:, 2, 2] - res[k].stress[:, 0, 0]))) / 1e3
+    f = _fig(14, 4)
+    axs = [f.add_subplot(1, 4, i + 1) for i in range(4)]
+    for k, r in res.items():
+        ea = np.abs(r.axial_strain) * 100
+        q13 = np.abs(r.stress[:, 2, 2] - r.stress[:, 0, 0]) / 1e3
+        axs[0].plot(ea, q13, label=k)
+        axs[1].plot(ea, r.ev * 100, label=k)
+        axs[2].plot(ea, r.Z, label=k)
+        axs[3].plot(ea, r.Zs, label=k)
+    for a, yl in zip(axs, ("|σa − σ3| (kPa), σ3 = lateral x1", "ε_v (%) (+ compression)",
+                           "Z", "Zs (slip)")):
+        a.set_xlabel("|ε_a| (%)")
+        a.set_ylabel(yl)
+        a.grid(alpha=0.3)
+    axs[0].legend()
+    f.suptitle(f"seed 004: one dense sample (N = {n}, e0 = {s.e0:.3f}, 100 kPa), four paths")
+    f.tight_layout()
+    f.savefig(root / "seed004_paths.png", dpi=100)
+    save_summary(root, dict(study="004", n=n, e0=s.e0, Z0=s.meta["Z0"], runs=out))
+
+
+# --------------------------------------------------------------------------- 002
+DENS = dict(loose=1.0, medium=0.1, dense=0.0)
+PRESS = (100e3, 200e3, 400e3, 800e3)
+SNAP_LARGE = (0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.55, 0.6)
+
+
+def study_002(n, root, strain=0.6, press=PRESS, dens=None):
+    from constitutive import paths as P
+    dens = dens or list(DENS)
+    out, res = {}, {}
+    for p0 in press:
+        for dn in dens:
+            s = sample(root, f"{dn}_{int(p0 / 1e3)}_n{n}", n=n, dim=3, p0=p0, mu_prep=DENS[dn],
+                       mu=0.5, seed=2)
+            for pk, fn in (("AC", P.triaxial_compression), ("AE", P.axial_extension)):
+                name = f"{pk}_{dn}_{int(p0 / 1e3)}"
+                r = go(root, name, s, fn(p0, strain), record_every=0.002, snapshots=SNAP_LARGE)
+                res[name] = r
+                out[name] = dict(path=pk, density=dn, p0=p0, mu_prep=DENS[dn], **macro(r))
+    # densification index from loose/dense samples at each pressure
+    for p0 in press:
+        try:
+            eu = out[f"AC_loose_{int(p0 / 1e3)}"]["e0"]
+            el = out[f"AC_dense_{int(p0 / 1e3)}"]["e0"]
+            for dn in dens:
+                for pk in ("AC", "AE"):
+                    o = out[f"{pk}_{dn}_{int(p0 / 1e3)}"]
+                    o["I_D"] = (eu - o["e0"]) / (eu - el)
+        except KeyError:
+            pass
+    fits = {}
+    xi = 0.7
+    for pk in ("AC", "AE"):
+        rows = [o for o in out.values() if o["path"] == pk]
+        x = np.array([(o["p_cs"] / PA) ** xi for o in rows])
+        e = np.array([o["e_cs"] for o in rows])
+        A = np.c_[np.ones_like(x), -x]
+        (G, lam), *_ = np.linalg.lstsq(A, e, rcond=None)
+        pred = A @ [G, lam]
+        r2 = 1 - np.sum((e - pred) ** 2) / np.sum((e - e.mean()) ** 2)
+        pc = np.array([o["p_cs"] for o in rows])
+        qc = np.array([o["q_cs"] for o in rows])
+        M = float(np.sum(pc * qc) / np.sum(pc * pc))
+        fits[pk] = dict(Gamma=float(G), lam=float(lam), xi=xi, R2=float(r2), M=M,
+                        eta_cs_mean=float(np.mean([o["eta_cs"] for o in rows])),
+                        eta_cs_std=float(np.std([o["eta_cs"] for o in rows])),
+                        e_cs_spread_per_p={str(int(p / 1e3)): float(np.ptp(
+                            [o["e_cs"] for o in rows if o["p0"] == p])) for p in press})
+    f = _fig(15, 4.2)
+    a1, a2, a3, a4 = (f.add_subplot(1, 4, i + 1) for i in range(4))
+    cols = dict(loose="tab:red", medium="tab:orange", dense="tab:blue")
+    for name, r in res.items():
+        o = out[name]
+        if o["p0"] != 100e3 and o["p0"] != press[0]:
+            continue
+        ls = "-" if o["path"] == "AC" else "--"
+        ea = np.abs(r.axial_strain) * 100
+        a1.plot(ea, r.eta, ls, color=cols[o["density"]], label=f"{o['path']} {o['density']}")
+        a2.plot(ea, r.e, ls, color=cols[o["density"]])
+    for pk, mk in (("AC", "o"), ("AE", "^")):
+        rows = [o for o in out.values() if o["path"] == pk]
+        a3.scatter([(o["p_cs"] / PA) ** xi for o in rows], [o["e_cs"] for o in rows], marker=mk,
+                   c=[cols[o["density"]] for o in rows], label=pk)
+        xx = np.linspace(0, max((o["p_cs"] / PA) ** xi for o in rows) * 1.05, 20)
+        a3.plot(xx, fits[pk]["Gamma"] - fits[pk]["lam"] * xx, "k-" if pk == "AC" else "k--",
+                lw=0.8, label=f"{pk}: Γ={fits[pk]['Gamma']:.3f}, λ={fits[pk]['lam']:.3f}")
+        a4.scatter([o["p_cs"] / 1e3 for o in rows], [o["q_cs"] / 1e3 for o in rows], marker=mk,
+                   c=[cols[o["density"]] for o in rows], label=f"{pk}: M={fits[pk]['M']:.3f}")
+    a1.set(xlabel="|ε_a| (%)", ylabel="η = q/p", title=f"p0 = {int(press[0] / 1e3)} kPa")
+    a2.set(xlabel="|ε_a| (%)", ylabel="void ratio e")
+    a3.set(xlabel="(p_c/p_a)^0.7", ylabel="e_c", title="CSL e_c = Γ − λ (p/p_a)^ξ")
+    a4.set(xlabel="p_c (kPa)", ylabel="q_c (kPa)")
+    for a in (a1, a2, a3, a4):
+        a.grid(alpha=0.3)
+    a1.legend(fontsize=7)
+    a3.legend(fontsize=7)
+    a4.legend(fontsize=7)
+    f.suptitle(f"seed 002 with spheres (N = {n}): AC (solid) and AE (dashed) to {strain:.0%}")
+    f.tight_layout()
+    f.savefig(root / "seed002_csl.png", dpi=100)
+    save_summary(root, dict(study="002", n=n, strain=strain, runs=out, csl=fits))
+
+
+# --------------------------------------------------------------------------- 001
+def study_001(n, root):
+    from constitutive import paths as P
+    out, res = {}, {}
+    for p0 in (100e3, 200e3, 500e3, 1000e3):
+        s = sample(root, f"cv_{int(p0 / 1e3)}_n{n}", n=n, dim=2, p0=p0, mu_prep=0.2, mu=0.5,
+                   method="expansion", seed=1)
+        name = f"CV_{int(p0 / 1e3)}"
+        res[name] = go(root, name, s, P.constant_volume_2d(0.25), record_every=0.001,
+                       snapshots=(0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25))
+        out[name] = dict(kind="CV", p0=p0, **macro(res[name]))
+    for dn, mu in (("dense", 0.0), ("medium", 0.2), ("loose", 1.0)):
+        s = sample(root, f"dr_{dn}_500_n{n}", n=n, dim=2, p0=500e3, mu_prep=mu, mu=0.5,
+                   method="expansion", seed=1)
+        name = f"DR_{dn}_500"
+        res[name] = go(root, name, s, P.biaxial_drained(500e3, 0.3), record_every=0.001,
+                       snapshots=(0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3))
+        out[name] = dict(kind="drained", density=dn, mu_prep=mu, p0=500e3, **macro(res[name]))
+    f = _fig(15, 4)
+    a1, a2, a3, a4 = (f.add_subplot(1, 4, i + 1) for i in range(4))
+    for name, r in res.items():
+        ea = r.axial_strain * 100
+        if name.startswith("CV"):
+            a1.plot(r.p / 1e3, r.q_signed / 1e3, label=name)
+            a2.plot(ea, r.eta_signed, label=name)
+        else:
+            a3.plot(ea, r.q_signed / 1e3, label=name)
+            a4.plot(ea, r.e, label=name)
+    a1.set(xlabel="p = (σx+σy)/2 (kPa)", ylabel="q = σy − σx (kPa)", title="constant volume")
+    a2.set(xlabel="ε_a (%)", ylabel="q/p", title="constant volume")
+    a3.set(xlabel="ε_a (%)", ylabel="q (kPa)", title="drained, 500 kPa")
+    a4.set(xlabel="ε_a (%)", ylabel="e", title="drained, 500 kPa")
+    for a in (a1, a2, a3, a4):
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    f.suptitle(f"seed 001, 2D disks (N = {n})")
+    f.tight_layout()
+    f.savefig(root / "seed001_biaxial.png", dpi=100)
+    save_summary(root, dict(study="001", n=n, runs=out))
+
+
+# --------------------------------------------------------------------------- 000
+def study_000(n, root):
+    from constitutive import paths as P
+    s = sample(root, f"mix_n{n}", n=n, dim=2, p0=50e3, mixture={"radii": (2.5e-3, 4.5e-3),
+               "fractions": (3, 2), "by": "area"}, kn=9e9, ks=3e8, mu=math.tan(math.radians(16)),
+               mu_prep=0.0, density=2700.0, seed=0)
+    iso = P.Path(tuple(P.isotropic_2d(p)[0] for p in (100e3, 200e3, 300e3, 400e3)))
+    runs = {
+        "ISO": (iso, dict(record_every=500, snapshot_quantity="p",
+                          snapshots=(50e3, 100e3, 200e3, 300e3, 400e3))),
+        "K0": (P.k0_2d(end=P.EndCondition("s22", 400e3)),
+               dict(record_every=100, snapshot_quantity="s22",
+                    snapshots=(50e3, 100e3, 150e3, 200e3, 300e3, 400e3))),
+        "CP": (P.constant_p_2d(50e3, 0.15), dict(record_every=0.0005, snapshots=SNAP_SMALL[:14])),
+        "CS3": (P.biaxial_drained(50e3, 0.15), dict(record_every=0.0005, snapshots=SNAP_SMALL[:14])),
+    }
+    res, out = {}, {}
+    for k, (pth, kw) in runs.items():
+        res[k] = go(root, k, s, pth, **kw)
+        r = res[k]
+        out[k] = dict(e0=float(r.e[0]), p_end=float(r.p[-1]), q_end=float(r.q[-1]),
+                      ev_end=float(r.ev[-1]), ea_end=float(r.axial_strain[-1]),
+                      eta_peak=float(np.max(r.eta)))
+    f = _fig(11, 4)
+    a1, a2 = f.add_subplot(1, 2, 1), f.add_subplot(1, 2, 2)
+    for k in ("ISO", "K0"):
+        a1.plot(res[k].p / 1e3, res[k].ev * 100, label=k)
+    for k in ("CP", "CS3"):
+        a2.plot(res[k].axial_strain * 100, res[k].q_signed / 1e3, label=f"{k} q")
+        a2.plot(res[k].axial_strain * 100, res[k].ev * 1e3, ":", label=f"{k} ε_v (‰)")
+    a1.set(xlabel="p (kPa)", ylabel="ε_v (%)")
+    a2.set(xlabel="ε_1 (%)", ylabel="σ1 − σ3 (kPa) / ε_v (‰)")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    f.suptitle(f"seed 000: 2D bidisperse disks (N = {n}, e0 = {s.e0:.3f}) from 50 kPa")
+    f.tight_layout()
+    f.savefig(root / "seed000_paths.png", dpi=100)
+    save_summary(root, dict(study="000", n=n, e0=s.e0, runs=out))
+
+
+# --------------------------------------------------------------------------- 003
+def study_003(n, root):
+    from constitutive import paths as P
+    snaps = tuple(np.round(np.r_[0, 0.005, 0.01, 0.02, 0.03, 0.05, np.arange(0.075, 0.401, 0.025)], 4))
+    res, out = {}, {}
+    for sv in (200e3, 400e3, 600e3):
+        s = sample(root, f"ss_{int(sv / 1e3)}_n{n}", n=n, dim=3, p0=sv, mu_prep=0.0, mu=0.5, seed=3)
+        k = f"SS_{int(sv / 1e3)}"
+        res[k] = r = go(root, k, s, P.simple_shear(sv, 0.4), record_every=0.002, snapshots=snaps)
+        g = 2 * np.abs(r.strain[:, 0, 2])
+        tau = np.abs(r.stress[:, 0, 2]) / r.stress[:, 2, 2]
+        kk = int(np.argmax(tau))
+        cs = g >= g.max() - 0.05
+        # principal stress direction in the x-z shear plane, from the vertical (seed 003 eq. 6)
+        from dem.directions import principal_stress_angle
+        alpha = np.degrees([principal_stress_angle(S) for S in r.stress])
+        out[k] = dict(sigma_v=sv, e0=float(r.e[0]), tau_ratio_peak=float(tau[kk]),
+                      gamma_peak=float(g[kk]), tau_ratio_cs=float(tau[cs].mean()),
+                      e_cs=float(r.e[cs].mean()), ev_end=float(r.ev[-1]),
+                      alpha_end=float(alpha[-1]), alpha_range=[float(np.nanmin(np.abs(alpha[g > 0.01]))),
+                                                              float(np.nanmax(np.abs(alpha[g > 0.01])))])
+    f = _fig(11, 4)
+    a1, a2 = f.add_subplot(1, 2, 1), f.add_subplot(1, 2, 2)
+    for k, r in res.items():
+        g = 2 * np.abs(r.strain[:, 0, 2]) * 100
+        a1.plot(g, np.abs(r.stress[:, 0, 2]) / r.stress[:, 2, 2], label=k)
+        a2.plot(g, r.ev * 100, label=k)
+    a1.set(xlabel="γ (%)", ylabel="τ/σv")
+    a2.set(xlabel="γ (%)", ylabel="ε_v (%)")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+        a.legend()
+    f.suptitle(f"seed 003 with spheres (N = {n}): simple shear at constant σv")
+    f.tight_layout()
+    f.savefig(root / "seed003_ss.png", dpi=100)
+    save_summary(root, dict(study="003", n=n, runs=out))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--study", required=True, choices=("004", "002", "001", "000", "003"))
+    ap.add_argument("--n", type=int, default=None, help="particle count (default per study)")
+    ap.add_argument("--strain", type=float, default=0.6, help="002: axial strain")
+    ap.add_argument("--pressures", default=None, help="002: comma list in kPa")
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args(argv)
+    root = (Path(a.out) if a.out else ROOT) / a.study
+    root.mkdir(parents=True, exist_ok=True)
+    dflt = {"004": 2000, "002": 1000, "001": 600, "000": 600, "003": 1000}
+    n = a.n or dflt[a.study]
+    if a.study == "002":
+        press = PRESS if a.pressures is None else tuple(float(x) * 1e3 for x in a.pressures.split(","))
+        study_002(n, root, strain=a.strain, press=press)
+    else:
+        globals()[f"study_{a.study}"](n, root)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
