@@ -78,6 +78,7 @@ def main(argv=None):
                 servo=ServoSettings(gain=0.05, max_rate=20.0))
     sim.run(1)  # the kernel variant for this thread count, compiled outside the window
     best = float("inf")
+    reb0 = int(sim._a["acc"][engine.K.A_NREB])
     for _ in range(args.repeat):
         t = time.perf_counter()
         sim.run(args.steps, chunk=args.steps)
@@ -93,7 +94,7 @@ def main(argv=None):
         "bytes_per_particle": round(nbytes / args.n, 1),
         "pairs_per_particle": round(float(sim._a["acc"][engine.K.A_NPAIRS]) / args.n, 3),
         "skin_over_rmean": round(sim.skin / float(sim.radius.mean()), 3),
-        "rebuilds": int(sim._a["acc"][engine.K.A_NREB]),
+        "steps_per_rebuild": round(args.repeat * args.steps / max(1, int(sim._a["acc"][engine.K.A_NREB]) - reb0), 1),
         "compaction_s": None if compaction_s is None else round(compaction_s, 2),
         "q_kpa": round((sim.stress[0, 0] - sim.stress[1, 1]) / 1e3, 2),
     }

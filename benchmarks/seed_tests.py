@@ -16,7 +16,8 @@ resumes, a finished run is read back), ``summary.json`` and figures (PNG).
 * 000: 2D, 5 and 9 mm disks 3:2 by area, kn = 9e9, ks = 3e8 N/m, μ = tan 16°, ρ = 2700,
   dense; from 50 kPa: isotropic to 400 kPa, K0 to σ_axial = 400 kPa, constant p = 50 kPa
   and constant σ3 = 50 kPa to 15 % axial strain.
-* 003: simple shear at σv = 200, 400, 600 kPa (dense spheres) to γ = 0.4.
+* 003: simple shear at σv = 200, 400, 600 kPa to γ = 0.4, medium-loose spheres
+  (μ_prep = 0.3: seed 003's samples harden and contract).
 
 All shearing at inertia number I = 1e-3 (the chosen default, benchmarks/quasistatic.py).
 """
@@ -297,7 +298,7 @@ def study_003(n, root):
     snaps = tuple(np.round(np.r_[0, 0.005, 0.01, 0.02, 0.03, 0.05, np.arange(0.075, 0.401, 0.025)], 4))
     res, out = {}, {}
     for sv in (200e3, 400e3, 600e3):
-        s = sample(root, f"ss_{int(sv / 1e3)}_n{n}", n=n, dim=3, p0=sv, mu_prep=0.0, mu=0.5, seed=3)
+        s = sample(root, f"ss_{int(sv / 1e3)}_n{n}", n=n, dim=3, p0=sv, mu_prep=0.3, mu=0.5, seed=3)
         k = f"SS_{int(sv / 1e3)}"
         res[k] = r = go(root, k, s, P.simple_shear(sv, 0.4), record_every=0.002, snapshots=snaps)
         g = 2 * np.abs(r.strain[:, 0, 2])
@@ -329,9 +330,170 @@ def study_003(n, root):
     save_summary(root, dict(study="003", n=n, runs=out))
 
 
+# --------------------------------------------------------------------------- micro (issue 4)
+def _snaps(d):
+    return sorted((d / "snapshots").glob("*.npz"))
+
+
+def _principal_ratio(t):
+    v = np.sort(np.linalg.eigvalsh(np.asarray(t)))[::-1]
+    return float(v[0] / v[-1])
+
+
+def study_micro(root_all):
+    """Measures for the note of issue 4 from the snapshots of studies 000, 004, 002, 003."""
+    from dem.network import ContactNetwork
+    from dem.fabric import strong_weak_fabric, deviator_fabric
+    from dem.angular import angular_distribution
+    from dem.directions import principal_stress_angle, strain_rate_angle, noncoaxial_angle
+    from dem.record import Result
+    root = root_all / "micro"
+    root.mkdir(parents=True, exist_ok=True)
+    out = {}
+    # (i) S along seed 000's four paths
+    d0 = root_all / "000"
+    if (d0 / "summary.json").exists():
+        o, f = {}, _fig(14, 4)
+        axs = [f.add_subplot(1, 3, i + 1) for i in range(3)]
+        for k in ("ISO", "K0", "CP", "CS3"):
+            rows = []
+            for sp in _snaps(d0 / k):
+                net = ContactNetwork.load(sp)
+                st = net.stress[:2, :2]
+                ev = np.linalg.eigvalsh(st)
+                dist = angular_distribution(net, n_bins=36)
+                rows.append(dict(strain=float(net.meta["strain"].get("axial", net.meta["strain"].get("value", 0.0)))
+                                 if isinstance(net.meta.get("strain"), dict) else 0.0,
+                                 ea=float(net.meta["strain_tensor"][1][1]), S=float(dist.S),
+                                 S_paper=float(dist.S_paper), p=float(ev.mean()),
+                                 q=float(ev[1] - ev[0]), s1=float(ev[1]), nc=net.n_contacts,
+                                 fmean=float(np.mean(net.fn))))
+            S = np.array([r["S"] for r in rows]); p = np.array([r["p"] for r in rows])
+            q = np.array([r["q"] for r in rows]); s1 = np.array([r["s1"] for r in rows])
+            ea = np.array([r["ea"] for r in rows])
+            cor = lambda a, b: float(np.corrcoef(a, b)[0, 1]) if len(a) > 2 and np.std(a) > 0 and np.std(b) > 0 else float("nan")
+            o[k] = dict(rows=rows, corr_S_p=cor(S, p), corr_S_q=cor(S, q), corr_S_s1=cor(S, s1),
+                        S_over_S0_end=float(S[-1] / S[0]), p_over_p0_end=float(p[-1] / p[0]),
+                        strain_S_peak=float(ea[np.argmax(S)]), strain_q_peak=float(ea[np.argmax(q)]))
+            if k in ("ISO", "K0"):
+                axs[0].plot(p / 1e3, S / S[0], "o-", label=f"{k}: S/S0")
+                axs[0].plot(p / 1e3, p / p[0], "k:", lw=0.6)
+            else:
+                axs[1].plot(ea * 100, S / S[0], "o-", label=f"{k}: S/S0")
+                axs[1].plot(ea * 100, s1 / s1[0], "--", label=f"{k}: σ1/σ1,0")
+                axs[2].plot(q / 1e3, S / S[0], "o-", label=k)
+        axs[0].set(xlabel="p (kPa)", ylabel="S/S0 (dotted: p/p0)", title="isotropic, K0")
+        axs[1].set(xlabel="ε1 (%)", ylabel="ratio to start", title="constant p, constant σ3 (50 kPa)")
+        axs[2].set(xlabel="q = σ1 − σ3 (kPa)", ylabel="S/S0")
+        for a in axs:
+            a.grid(alpha=0.3); a.legend(fontsize=7)
+        f.suptitle("seed 000 paths: S = rms over α of 2π N̄(α) F(α), 36 bins")
+        f.tight_layout(); f.savefig(root / "S_paths.png", dpi=100)
+        out["S_000"] = o
+    # (ii) strong fabric ratio vs stress ratio, seed 004
+    d4 = root_all / "004"
+    if (d4 / "summary.json").exists():
+        o, f = {}, _fig(11, 4)
+        a1, a2 = f.add_subplot(1, 2, 1), f.add_subplot(1, 2, 2)
+        for k in ("TC", "PSC", "AE", "MSC"):
+            rows = []
+            for sp in _snaps(d4 / k):
+                net = ContactNetwork.load(sp)
+                sw = strong_weak_fabric(net)
+                rows.append(dict(ea=float(abs(net.meta["strain_tensor"][2][2])),
+                                 stress_ratio=_principal_ratio(net.stress),
+                                 strong_ratio=_principal_ratio(sw["strong"]),
+                                 all_ratio=_principal_ratio(sw["all"]),
+                                 strong_dev=deviator_fabric(sw["strong"]),
+                                 all_dev=deviator_fabric(sw["all"])))
+            x = np.array([r["stress_ratio"] for r in rows]); y = np.array([r["strong_ratio"] for r in rows])
+            ea = np.array([r["ea"] for r in rows])
+            m = ea <= 0.0101
+            slope = float(np.polyfit(x[m], y[m], 1)[0]) if m.sum() > 2 else float("nan")
+            lin = np.polyfit(x[m], y[m], 1) if m.sum() > 2 else None
+            r2 = float(1 - np.sum((y[m] - np.polyval(lin, x[m])) ** 2) / np.sum((y[m] - y[m].mean()) ** 2)) if lin is not None else float("nan")
+            o[k] = dict(rows=rows, slope_to_1pct=slope, R2_to_1pct=r2)
+            a1.plot(x[m], y[m], "o-", label=f"{k} (ε ≤ 1 %)")
+            a2.plot(x, y, ".-", label=k)
+        a1.set(xlabel="σ1/σ3", ylabel="strong-contact fabric ratio φ1/φ3", title="up to 1 % axial strain")
+        a2.set(xlabel="σ1/σ3", ylabel="strong φ1/φ3", title="whole test (to 30 %)")
+        for a in (a1, a2):
+            a.grid(alpha=0.3); a.legend(fontsize=8)
+        f.suptitle("seed 004 Fig. 7: strong fabric ratio against stress ratio (one dense sample)")
+        f.tight_layout(); f.savefig(root / "fabric_ratio_004.png", dpi=100)
+        out["fabric_004"] = o
+    # (iii) critical-state deviator fabric AC vs AE, seed 002
+    d2 = root_all / "002"
+    if (d2 / "summary.json").exists():
+        o = {}
+        for rd in sorted(p for p in d2.iterdir() if p.is_dir() and p.name[:2] in ("AC", "AE")):
+            sn = _snaps(rd)
+            if not sn:
+                continue
+            vals = []
+            for sp in sn:
+                net = ContactNetwork.load(sp)
+                if abs(net.meta["strain_tensor"][2][2]) >= 0.5 - 1e-6:
+                    sw = strong_weak_fabric(net)
+                    vals.append((deviator_fabric(sw["all"]), deviator_fabric(sw["strong"]), np.mean(net.fn)))
+            if vals:
+                v = np.array(vals)
+                o[rd.name] = dict(d_all=float(v[:, 0].mean()), d_strong=float(v[:, 1].mean()))
+        for pk in ("AC", "AE"):
+            rr = [v for k, v in o.items() if k.startswith(pk)]
+            if rr:
+                o[pk + "_mean"] = dict(d_all=float(np.mean([r["d_all"] for r in rr])),
+                                       d_strong=float(np.mean([r["d_strong"] for r in rr])), n=len(rr))
+        out["fabric_002"] = o
+    # (iv) noncoaxiality in simple shear, seed 003
+    d3 = root_all / "003"
+    if (d3 / "summary.json").exists():
+        o, f = {}, _fig(11, 4)
+        a1, a2 = f.add_subplot(1, 2, 1), f.add_subplot(1, 2, 2)
+        for k in ("SS_200", "SS_400", "SS_600"):
+            r = Result.load(d3 / k)
+            g = 2 * np.abs(r.strain[:, 0, 2])
+            # resample on a gamma grid, total strain-rate direction over dγ = 0.005
+            grid = np.arange(0.0, g.max() + 1e-9, 0.005)
+            idx = np.searchsorted(g, grid)
+            idx = np.clip(idx, 0, len(g) - 1)
+            al, be = [], []
+            for a, b in zip(idx[:-1], idx[1:]):
+                if b <= a:
+                    al.append(np.nan); be.append(np.nan); continue
+                de = r.strain[b] - r.strain[a]
+                be.append(np.degrees(strain_rate_angle(de)))
+                al.append(np.degrees(principal_stress_angle(0.5 * (r.stress[a] + r.stress[b]))))
+            al, be = np.abs(np.array(al)), np.abs(np.array(be))
+            gm = 0.5 * (grid[:-1] + grid[1:])
+            nc = al - be
+            bands = {}
+            for lo, hi in ((0.0, 0.02), (0.02, 0.05), (0.05, 0.1), (0.1, 0.2), (0.2, 0.4)):
+                m = (gm >= lo) & (gm < hi)
+                bands[f"{lo:g}-{hi:g}"] = dict(alpha=float(np.nanmean(al[m])), beta=float(np.nanmean(be[m])),
+                                               noncoax=float(np.nanmean(nc[m])))
+            m1 = gm > 0.01
+            o[k] = dict(alpha_min=float(np.nanmin(al[m1])), alpha_max=float(np.nanmax(al[m1])), bands=bands)
+            a1.plot(gm * 100, al, "-", label=f"{k} α (stress)")
+            a1.plot(gm * 100, be, ":", label=f"{k} β (total strain rate)")
+            a2.plot(gm * 100, nc, "-", label=k)
+        a1.axhspan(27, 45, color="grey", alpha=0.15)
+        a1.set(xlabel="γ (%)", ylabel="angle from vertical (deg)", title="α, β (grey: seed 003's 27–45°)")
+        a2.set(xlabel="γ (%)", ylabel="α − β (deg)", title="noncoaxiality")
+        for a in (a1, a2):
+            a.grid(alpha=0.3); a.legend(fontsize=7)
+        f.suptitle("seed 003: simple shear with spheres, directions in the x–z plane")
+        f.tight_layout(); f.savefig(root / "noncoaxial_003.png", dpi=100)
+        out["noncoax_003"] = o
+    (root / "summary.json").write_text(json.dumps(out, indent=1, default=float))
+    short = {k: ({kk: {x: y for x, y in vv.items() if x != "rows"} if isinstance(vv, dict) else vv
+                  for kk, vv in v.items()}) for k, v in out.items()}
+    print(json.dumps(short, default=float))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--study", required=True, choices=("004", "002", "001", "000", "003"))
+    ap.add_argument("--study", required=True, choices=("004", "002", "001", "000", "003", "micro"))
     ap.add_argument("--n", type=int, default=None, help="particle count (default per study)")
     ap.add_argument("--strain", type=float, default=0.6, help="002: axial strain")
     ap.add_argument("--pressures", default=None, help="002: comma list in kPa")
@@ -339,8 +501,11 @@ def main(argv=None):
     a = ap.parse_args(argv)
     root = (Path(a.out) if a.out else ROOT) / a.study
     root.mkdir(parents=True, exist_ok=True)
-    dflt = {"004": 2000, "002": 1000, "001": 600, "000": 600, "003": 1000}
+    dflt = {"004": 2000, "002": 1000, "001": 600, "000": 600, "003": 1000, "micro": 0}
     n = a.n or dflt[a.study]
+    if a.study == "micro":
+        study_micro(Path(a.out) if a.out else ROOT)
+        return 0
     if a.study == "002":
         press = PRESS if a.pressures is None else tuple(float(x) * 1e3 for x in a.pressures.split(","))
         study_002(n, root, strain=a.strain, press=press)
