@@ -172,57 +172,80 @@ def build_pairs(pdat, h, dim, skin, old_ij, old_hist, old_off, new_ij, new_hist,
     for i in range(n):
         members[fill[bin_of[i]]] = i
         fill[bin_of[i]] += 1
+    # half shell: every pair of bins is visited once (13 forward neighbours in 3D, 4 in
+    # 2D, plus the bin itself), so each pair of particles is tested once
+    offs = np.zeros((14, 3), np.int64)
+    noff = 1
     zr = 1 if dim == 3 else 0
+    for dx in range(-1, 2):
+        for dy in range(-1, 2):
+            for dz in range(-zr, zr + 1):
+                if (dx, dy, dz) > (0, 0, 0):
+                    offs[noff, 0] = dx
+                    offs[noff, 1] = dy
+                    offs[noff, 2] = dz
+                    noff += 1
+    cap = new_ij.shape[0]
+    raw = np.empty((cap, 3), np.int32)
+    found = 0
+    for b in range(nbins):
+        b0 = b // (nb[1] * nb[2])
+        b1 = (b // nb[2]) % nb[1]
+        b2 = b % nb[2]
+        for o in range(noff):
+            c0 = b0 + offs[o, 0]
+            c1 = b1 + offs[o, 1]
+            c2 = b2 + offs[o, 2]
+            k0 = -1 if c0 < 0 else (1 if c0 >= nb[0] else 0)
+            k1 = -1 if c1 < 0 else (1 if c1 >= nb[1] else 0)
+            k2 = -1 if c2 < 0 else (1 if c2 >= nb[2] else 0)
+            c0 -= k0 * nb[0]
+            c1 -= k1 * nb[1]
+            c2 -= k2 * nb[2]
+            sx = h[0, 0] * k0 + h[0, 1] * k1 + h[0, 2] * k2
+            sy = h[1, 0] * k0 + h[1, 1] * k1 + h[1, 2] * k2
+            sz = h[2, 0] * k0 + h[2, 1] * k1 + h[2, 2] * k2
+            other = (c0 * nb[1] + c1) * nb[2] + c2
+            kimg = image_index(k0, k1, k2)
+            for m in range(cnt[b], cnt[b + 1]):
+                i = members[m]
+                xi0 = pdat[i, 0] - sx
+                xi1 = pdat[i, 1] - sy
+                xi2 = pdat[i, 2] - sz
+                ri = pdat[i, PR] + skin
+                start = m + 1 if o == 0 else cnt[other]
+                for m2 in range(start, cnt[other + 1]):
+                    j = members[m2]
+                    lx = pdat[j, 0] - xi0
+                    ly = pdat[j, 1] - xi1
+                    lz = pdat[j, 2] - xi2
+                    rc = ri + pdat[j, PR]
+                    if lx * lx + ly * ly + lz * lz < rc * rc:
+                        if found < cap:
+                            if i < j:
+                                raw[found, 0] = i
+                                raw[found, 1] = j
+                                raw[found, 2] = kimg
+                            else:  # store it the other way round: l -> -l
+                                raw[found, 0] = j
+                                raw[found, 1] = i
+                                raw[found, 2] = 26 - kimg
+                        found += 1
+    if found > cap:
+        return found
+    # counting sort by i (stable, so the order is that of discovery), merging history
+    for i in range(n + 1):
+        new_off[i] = 0
+    for q in range(found):
+        new_off[raw[q, 0] + 1] += 1
     for i in range(n):
-        new_off[i] = count
-        xi0 = pdat[i, 0]
-        xi1 = pdat[i, 1]
-        xi2 = pdat[i, 2]
-        ri = pdat[i, PR] + skin
-        for dx in range(-1, 2):
-            cx = bx[i, 0] + dx
-            kx = 0
-            if cx < 0:
-                cx += nb[0]
-                kx = -1
-            elif cx >= nb[0]:
-                cx -= nb[0]
-                kx = 1
-            for dy in range(-1, 2):
-                cy = bx[i, 1] + dy
-                ky = 0
-                if cy < 0:
-                    cy += nb[1]
-                    ky = -1
-                elif cy >= nb[1]:
-                    cy -= nb[1]
-                    ky = 1
-                for dz in range(-zr, zr + 1):
-                    cz = bx[i, 2] + dz
-                    kz = 0
-                    if cz < 0:
-                        cz += nb[2]
-                        kz = -1
-                    elif cz >= nb[2]:
-                        cz -= nb[2]
-                        kz = 1
-                    sx = h[0, 0] * kx + h[0, 1] * ky + h[0, 2] * kz
-                    sy = h[1, 0] * kx + h[1, 1] * ky + h[1, 2] * kz
-                    sz = h[2, 0] * kx + h[2, 1] * ky + h[2, 2] * kz
-                    b = (cx * nb[1] + cy) * nb[2] + cz
-                    for m in range(cnt[b], cnt[b + 1]):
-                        j = members[m]
-                        if j <= i:
-                            continue
-                        lx = pdat[j, 0] + sx - xi0
-                        ly = pdat[j, 1] + sy - xi1
-                        lz = pdat[j, 2] + sz - xi2
-                        rc = ri + pdat[j, PR]
-                        if lx * lx + ly * ly + lz * lz < rc * rc:
-                            count = _add_pair(i, j, image_index(kx, ky, kz), new_ij, new_hist,
-                                              count, old_ij, old_hist, old_off)
-    new_off[n] = count
-    return count
+        new_off[i + 1] += new_off[i]
+    fill = new_off[:n].copy()
+    for q in range(found):
+        i = raw[q, 0]
+        _add_pair(i, raw[q, 1], raw[q, 2], new_ij, new_hist, fill[i], old_ij, old_hist, old_off)
+        fill[i] += 1
+    return found
 
 
 @njit(cache=True, error_model="numpy")
