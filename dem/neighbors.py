@@ -149,6 +149,18 @@ def build_pairs(pdat, h, dim, skin, old_ij, old_hist, old_off, new_ij, new_hist,
         new_off[n] = count
         return count
 
+    # a sparse system (a gas, two bodies in a big cell) needs no more bins than particles:
+    # coarser bins stay correct, they only hold more candidates
+    while nb[0] * nb[1] * nb[2] > max(27, 2 * n):
+        a = 0
+        for q in range(1, dim):
+            if nb[q] > nb[a]:
+                a = q
+        if nb[a] <= 3:
+            break
+        nb[a] -= max(1, nb[a] // 4)
+        if nb[a] < 3:
+            nb[a] = 3
     nbins = nb[0] * nb[1] * nb[2]
     bin_of = np.empty(n, np.int64)
     bx = np.empty((n, 3), np.int64)
