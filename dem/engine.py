@@ -196,7 +196,8 @@ class Simulation:
         return COMPONENTS[name]
 
     def control(self, strain_rate=None, stress=None, *, mean_stress=None,
-                constant_volume=(), servo: ServoSettings | None = None):
+                constant_volume=(), velocity_gradient=None,
+                servo: ServoSettings | None = None):
         """Set how each cell component is driven from now on.
 
         strain_rate : {component: rate} compression-positive strain rates, 1/s (shear:
@@ -207,6 +208,9 @@ class Simulation:
             normal components together (their differences stay as given in ``stress``).
         constant_volume : normal components that take up the volume change so that the
             cell volume is constant to round-off.
+        velocity_gradient : instead of ``strain_rate``, the full 3×3 velocity gradient
+            L = ∂v/∂x of the cell (1/s, continuum convention: tension positive, rotation
+            included) for every component that is not stress-controlled.
         """
         strain_rate = dict(strain_rate or {})
         stress = dict(stress or {})
@@ -214,6 +218,15 @@ class Simulation:
         mode = np.zeros((3, 3), np.int64)
         target = np.zeros((3, 3))
         rate = np.zeros((3, 3))
+        if velocity_gradient is not None:
+            if strain_rate:
+                raise ValueError("give either strain_rate or velocity_gradient, not both")
+            lg = np.array(velocity_gradient, dtype=float)
+            if lg.shape != (3, 3) or not np.all(np.isfinite(lg)):
+                raise ValueError("velocity_gradient must be a finite 3x3 array, 1/s")
+            if self.dim == 2 and (np.any(lg[2, :] != 0) or np.any(lg[:, 2] != 0)):
+                raise ValueError("a 2D velocity_gradient must have zero third row and column")
+            rate[:] = lg
         seen = {}
         for kind, d in (("strain_rate", strain_rate), ("stress", stress)):
             for name, value in d.items():

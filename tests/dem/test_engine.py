@@ -210,3 +210,21 @@ def test_bad_control_raises():
         sim.control(stress={"22": 1e5}, mean_stress=-3.0)
     with pytest.raises(ValueError, match="finite"):
         sim.control(strain_rate={"11": float("nan")})
+
+
+def test_full_velocity_gradient_drives_the_cell():
+    """A rigid rotation L = W (skew) turns the cell without straining it."""
+    sim = Simulation(_ok_parts(), box([0.01] * 3))
+    w = 50.0
+    sim.control(velocity_gradient=[[0, -w, 0], [w, 0, 0], [0, 0, 0]])
+    steps = 2000
+    sim.run(steps)
+    angle = w * sim.dt * steps
+    h = sim.cell
+    # forward Euler on H: the rotation angle is exact to O(w dt), the stretch to O((w dt)^2)
+    assert math.atan2(h[1, 0], h[0, 0]) == pytest.approx(angle, rel=1e-3)
+    assert np.linalg.norm(h[:, 0]) / 0.01 - 1 < steps * (w * sim.dt) ** 2
+    with pytest.raises(ValueError, match="velocity_gradient"):
+        sim.control(velocity_gradient=np.ones((2, 2)))
+    with pytest.raises(ValueError, match="not both"):
+        sim.control(strain_rate={"11": 1.0}, velocity_gradient=np.zeros((3, 3)))
