@@ -246,12 +246,7 @@ def build_pairs(pdat, h, dim, skin, old_ij, old_hist, old_off, new_ij, new_hist,
     if found > cap:
         return found
     # counting sort by i (stable, so the order is that of discovery), merging history
-    for i in range(n + 1):
-        new_off[i] = 0
-    for q in range(found):
-        new_off[raw[q, 0] + 1] += 1
-    for i in range(n):
-        new_off[i + 1] += new_off[i]
+    _csr_offsets(raw, 0, found, n, new_off)
     fill = new_off[:n].copy()
     for q in range(found):
         i = raw[q, 0]
@@ -261,17 +256,24 @@ def build_pairs(pdat, h, dim, skin, old_ij, old_hist, old_off, new_ij, new_hist,
 
 
 @njit(cache=True, error_model="numpy")
+def _csr_offsets(rows, col, count, n, off):
+    """CSR offsets of the first ``count`` rows keyed by rows[:, col] in [0, n):
+    off[k] .. off[k+1] is where key k's rows go in a stable counting sort."""
+    for k in range(n + 1):
+        off[k] = 0
+    for q in range(count):
+        off[rows[q, col] + 1] += 1
+    for k in range(n):
+        off[k + 1] += off[k]
+
+
+@njit(cache=True, error_model="numpy")
 def build_adjacency(pair_ij, npairs, n, adj_off, adj):
     """CSR list of the pairs in which each particle is the second member j.
 
     (The pairs in which it is i are contiguous already: pair_off[i] .. pair_off[i+1].)
     """
-    for i in range(n + 1):
-        adj_off[i] = 0
-    for p in range(npairs):
-        adj_off[pair_ij[p, 1] + 1] += 1
-    for i in range(n):
-        adj_off[i + 1] += adj_off[i]
+    _csr_offsets(pair_ij, 1, npairs, n, adj_off)
     fill = adj_off[:-1].copy()
     for p in range(npairs):
         j = pair_ij[p, 1]

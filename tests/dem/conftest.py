@@ -18,17 +18,17 @@ def compacted(n, dim, seed=3, p0=100e3, mu=0.0, damping=0.2):
     return sim
 
 
+def _saved(tmp_path_factory, n, dim):
+    path = tmp_path_factory.mktemp("pack") / f"p{dim}.npz"
+    compacted(n, dim).save_checkpoint(path)
+    return path
+
+
 @pytest.fixture(scope="session")
 def packing3d(tmp_path_factory):
-    sim = compacted(250, 3)
-    path = tmp_path_factory.mktemp("pack") / "p3.npz"
-    sim.save_checkpoint(path)
-    return path
+    return _saved(tmp_path_factory, 250, 3)
 
 
 @pytest.fixture(scope="session")
 def packing2d(tmp_path_factory):
-    sim = compacted(300, 2)
-    path = tmp_path_factory.mktemp("pack") / "p2.npz"
-    sim.save_checkpoint(path)
-    return path
+    return _saved(tmp_path_factory, 300, 2)
