@@ -228,3 +228,35 @@ def test_full_velocity_gradient_drives_the_cell():
         sim.control(velocity_gradient=np.ones((2, 2)))
     with pytest.raises(ValueError, match="not both"):
         sim.control(strain_rate={"11": 1.0}, velocity_gradient=np.zeros((3, 3)))
+
+
+def test_rolling_resistance_is_elastic_then_capped():
+    """Rolling moment kr·θ_roll until it reaches mu_r fn R*, then held at that cap."""
+    r, rho, kn, mu_r = 1e-3, 2650.0, 1e5, 0.1
+    x = np.array([[5e-3, 5e-3, 5e-3], [5e-3 + 2 * r - 1e-5, 5e-3, 5e-3]])
+    w = np.array([[0.0, 0.0, 0.0], [0.0, 20.0, 0.0]])  # rolls about y, normal along x
+    parts = Particles.create(3, x, [r, r], rho, angular_velocities=w)
+    law = ContactLaw(LinearNormal(kn=kn), CoulombTangential(mu=0.5, ks=0.75 * kn),
+                     RollingResistance(mu_r=mu_r))
+    sim = Simulation(parts, box([0.01] * 3), law, safety=0.005, sort=False)
+    kr, rstar = 0.75 * kn * (r / 2) ** 2, r / 2
+    theta = 0.0
+    capped = elastic = 0
+    for _ in range(5000):
+        w_before = sim.angular_velocities
+        sim.run(1)
+        theta += (w_before[1, 1] - w_before[0, 1]) * sim.dt
+        m = np.linalg.norm(sim._a["hs"][3:6, 0])
+        l = np.diff(sim.positions, axis=0)[0]
+        fn = sim._a["o"][0:3, 0] @ (l / np.linalg.norm(l))  # normal force of this step
+        if fn <= 0:
+            break  # the pair has separated
+        cap = mu_r * fn * rstar
+        assert m <= cap * (1 + 1e-6)
+        if kr * theta < 0.5 * cap:
+            assert m == pytest.approx(kr * theta, rel=2e-2)
+            elastic += 1
+        elif kr * theta > 2 * cap:
+            assert m == pytest.approx(cap, rel=2e-2)
+            capped += 1
+    assert elastic > 5 and capped > 5
