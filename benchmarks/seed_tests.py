@@ -252,23 +252,51 @@ def study_001(n, root):
 
 
 # --------------------------------------------------------------------------- 000
+def _stress_snapshots(d, quantity, levels):
+    """callback(sim, rows) for dem.run.run: saves a ContactNetwork when ``quantity`` (p or
+    s22, Pa) first reaches each level (at 0.5 % below it, so the start level counts)."""
+    from dem.network import ContactNetwork
+    from dem.record import strain_tensor
+    state = {"k": 0}
+
+    def cb(sim, rows):
+        st = np.asarray(sim.stress)
+        v = 0.5 * (st[0, 0] + st[1, 1]) if quantity == "p" else st[1, 1]
+        while state["k"] < len(levels) and v >= 0.995 * levels[state["k"]]:
+            net = sim.contacts()
+            et = strain_tensor(sim)
+            meta = dict(net.meta)
+            meta.update(requested=levels[state["k"]], quantity=quantity, value=float(v),
+                        strain={"value": float(v), "axial": float(et[1, 1])},
+                        strain_tensor=et.tolist(), step=int(sim.step))
+            net = ContactNetwork(**{**net.__dict__, "meta": meta})
+            d.mkdir(parents=True, exist_ok=True)
+            net.save(d / f"{state['k']:04d}.npz")
+            state["k"] += 1
+    return cb
+
+
 def study_000(n, root):
     from constitutive import paths as P
     s = sample(root, f"mix_n{n}", n=n, dim=2, p0=50e3, mixture={"radii": (2.5e-3, 4.5e-3),
                "fractions": (3, 2), "by": "area"}, kn=9e9, ks=3e8, mu=math.tan(math.radians(16)),
                mu_prep=0.0, density=2700.0, seed=0)
-    iso = P.Path(tuple(P.isotropic_2d(p)[0] for p in (100e3, 200e3, 300e3, 400e3)))
+    # Isotropic and K0 compression are strain driven here (equal normal rates for ISO), and
+    # their snapshots are taken by a callback at stress levels: the stiff packing reaches
+    # 400 kPa within a few hundred steps.
+    iso = P.Path((P.Segment(2, strain_rate={"11": 1e-3, "22": 1e-3, "12": 0.0},
+                            end=P.EndCondition("p", 400e3), name="isotropic (strain driven)"),))
     runs = {
-        "ISO": (iso, dict(record_every=500, snapshot_quantity="p",
-                          snapshots=(50e3, 100e3, 200e3, 300e3, 400e3))),
-        "K0": (P.k0_2d(end=P.EndCondition("s22", 400e3)),
-               dict(record_every=100, snapshot_quantity="s22",
-                    snapshots=(50e3, 100e3, 150e3, 200e3, 300e3, 400e3))),
-        "CP": (P.constant_p_2d(50e3, 0.15), dict(record_every=0.0005, snapshots=SNAP_SMALL[:14])),
-        "CS3": (P.biaxial_drained(50e3, 0.15), dict(record_every=0.0005, snapshots=SNAP_SMALL[:14])),
+        "ISO": (iso, dict(record_every=2), "p"),
+        "K0": (P.k0_2d(end=P.EndCondition("s22", 400e3)), dict(record_every=2), "s22"),
+        "CP": (P.constant_p_2d(50e3, 0.15), dict(record_every=0.0005, snapshots=SNAP_SMALL[:14]), None),
+        "CS3": (P.biaxial_drained(50e3, 0.15), dict(record_every=0.0005, snapshots=SNAP_SMALL[:14]), None),
     }
     res, out = {}, {}
-    for k, (pth, kw) in runs.items():
+    for k, (pth, kw, sq) in runs.items():
+        if sq is not None:
+            kw = dict(kw, callback=_stress_snapshots(root / k / "snapshots", sq,
+                                                      (50e3, 100e3, 150e3, 200e3, 300e3, 400e3)))
         res[k] = go(root, k, s, pth, **kw)
         r = res[k]
         out[k] = dict(e0=float(r.e[0]), p_end=float(r.p[-1]), q_end=float(r.q[-1]),
@@ -313,6 +341,24 @@ def study_003(n, root):
                       e_cs=float(r.e[cs].mean()), ev_end=float(r.ev[-1]),
                       alpha_end=float(alpha[-1]), alpha_range=[float(np.nanmin(np.abs(alpha[g > 0.01]))),
                                                               float(np.nanmax(np.abs(alpha[g > 0.01])))])
+    # K0-consolidated variant (seed 003's samples are consolidated under σv with the lateral
+    # stress free to follow, K0 < 1): isotropic to σv/2, K0 compression to σv, then shear.
+    for sv in (200e3, 400e3, 600e3):
+        s = sample(root, f"ssk0_{int(sv / 1e3)}_n{n}", n=n, dim=3, p0=sv / 2, mu_prep=0.3,
+                   mu=0.5, seed=3)
+        k = f"SSK0_{int(sv / 1e3)}"
+        pth = P.k0(end=P.EndCondition("s33", sv)) + P.simple_shear(sv, 0.4)
+        r = go(root, k, s, pth, record_every=0.002, snapshots=snaps)
+        m = np.asarray(r.segment) >= 1
+        g = 2 * np.abs(r.strain[m, 0, 2])
+        tau = np.abs(r.stress[m, 0, 2]) / r.stress[m, 2, 2]
+        from dem.directions import principal_stress_angle
+        alpha = np.degrees([principal_stress_angle(S) for S in r.stress[m]])
+        out[k] = dict(sigma_v=sv, K0=float(r.stress[m][0, 0, 0] / r.stress[m][0, 2, 2]),
+                      e_start=float(r.e[m][0]), tau_ratio_peak=float(tau.max()),
+                      tau_ratio_cs=float(tau[g >= g.max() - 0.05].mean()),
+                      ev_shear=float(r.ev[m][-1] - r.ev[m][0]), alpha_start=float(alpha[0]),
+                      alpha_end=float(alpha[-1]))
     f = _fig(11, 4)
     a1, a2 = f.add_subplot(1, 2, 1), f.add_subplot(1, 2, 2)
     for k, r in res.items():
@@ -357,6 +403,8 @@ def study_micro(root_all):
         axs = [f.add_subplot(1, 3, i + 1) for i in range(3)]
         for k in ("ISO", "K0", "CP", "CS3"):
             rows = []
+            if len(_snaps(d0 / k)) < 2:
+                continue
             for sp in _snaps(d0 / k):
                 net = ContactNetwork.load(sp)
                 st = net.stress[:2, :2]
@@ -450,8 +498,15 @@ def study_micro(root_all):
     if (d3 / "summary.json").exists():
         o, f = {}, _fig(11, 4)
         a1, a2 = f.add_subplot(1, 2, 1), f.add_subplot(1, 2, 2)
-        for k in ("SS_200", "SS_400", "SS_600"):
-            r = Result.load(d3 / k)
+        for k in ("SS_200", "SS_400", "SS_600", "SSK0_200", "SSK0_400", "SSK0_600"):
+            if not (d3 / k / "result.npz").exists():
+                continue
+            r0 = Result.load(d3 / k)
+            m = np.asarray(r0.segment) >= (1 if k.startswith("SSK0") else 0)
+            class _R:  # the shear segment only
+                strain = np.asarray(r0.strain)[m] - np.asarray(r0.strain)[m][0]
+                stress = np.asarray(r0.stress)[m]
+            r = _R
             g = 2 * np.abs(r.strain[:, 0, 2])
             # resample on a gamma grid, total strain-rate direction over dγ = 0.005
             grid = np.arange(0.0, g.max() + 1e-9, 0.005)
