@@ -39,7 +39,6 @@ def main(argv=None):
     os.environ.setdefault("NUMBA_NUM_THREADS", str(max(args.threads, 1)))
 
     import numba
-    import numpy as np
     from dem import (Simulation, ContactLaw, LinearNormal, CoulombTangential, ServoSettings)
     from dem.generate import random_packing
     import dem.engine as engine

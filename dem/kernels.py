@@ -70,9 +70,8 @@ def _leapfrog(f, v, im_dt, damp):
 
 
 @njit(cache=True, error_model="numpy")
-def _servo(acc, h, h0, lgrad, mode, target, rate, spar, dim, dt):
+def _servo(acc, lgrad, mode, target, rate, spar, dim, dt):
     """Velocity gradient for the next step from the current stress and the control mode."""
-    vol = acc[A_VOL]
     gain = spar[S_GAIN]
     maxrate = spar[S_MAXRATE]
     beta = spar[S_SMOOTH]
@@ -293,7 +292,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp,
             acc[A_W] += w
 
         # ---- servo: velocity gradient for the interval n -> n+1 ---------------------
-        tg = _servo(acc, h, h0, lgrad, mode, target, rate, spar, dim, dt)
+        tg = _servo(acc, lgrad, mode, target, rate, spar, dim, dt)
         l00, l01, l02 = lgrad[0, 0], lgrad[0, 1], lgrad[0, 2]
         l10, l11, l12 = lgrad[1, 0], lgrad[1, 1], lgrad[1, 2]
         l20, l21, l22 = lgrad[2, 0], lgrad[2, 1], lgrad[2, 2]

@@ -19,7 +19,7 @@ Conventions
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, asdict
+from dataclasses import dataclass, field
 import json
 from pathlib import Path
 

@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 
 from dem import ContactLaw, LinearNormal, CoulombTangential, Simulation, ServoSettings

@@ -33,7 +33,6 @@ def test_frictionless_gas_conserves_energy_and_momentum(dim):
     m = sim.particles.mass
     p0 = (m[:, None] * sim.velocities).sum(0)
     scale = (m[:, None] * np.abs(sim.velocities)).sum()
-    e0 = sim.energy()
     sim.run(1)
     e1 = sim.energy()["total"]
     collisions = 0
