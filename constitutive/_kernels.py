@@ -39,7 +39,7 @@ SQ6 = math.sqrt(6.0)
 C3 = 1.5 * math.sqrt(3.0)
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def pel(pn, de, a, pmin):
     """Elastic mean stress after elastic volumetric strain ``de`` from ``pn``:
     dp = K de with K = a max(p, pmin) (a = v/kappa), integrated exactly.
@@ -58,7 +58,7 @@ def pel(pn, de, a, pmin):
     return p, a * p
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def lode(x3, alpha):
     """g(sin3theta) = M(theta)/M_c (Sheng et al. 2000) and dg/dsin3theta."""
     if alpha == 1.0:
@@ -69,7 +69,7 @@ def lode(x3, alpha):
     return g, 0.25 * g * (1.0 - a4) / den
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def sin3theta_grad(s0, s1, s2, s3, s4, s5):
     """sin(3 theta) of a deviator (Voigt) and its gradient w.r.t. stress (tensor
     components), as a 7-tuple (x, g0..g5); x clipped to [-1, 1] (gradient 0 there)."""
@@ -96,7 +96,7 @@ def sin3theta_grad(s0, s1, s2, s3, s4, s5):
             c1 * t3 - c2 * s3, c1 * t4 - c2 * s4, c1 * t5 - c2 * s5)
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def sin3theta_and_grad(s0, s1, s2, s3, s4, s5, grad):
     """As :func:`sin3theta_grad`, writing the gradient into ``grad``."""
     r = sin3theta_grad(s0, s1, s2, s3, s4, s5)
@@ -105,7 +105,7 @@ def sin3theta_and_grad(s0, s1, s2, s3, s4, s5, grad):
     return r[0]
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def fnorm(model, p, q, px, g, props):
     """Normalised yield function (dimensionless, 0 on the surface, < 0 inside):
     OCC (q + M p ln(p/px))/px, MCC (q^2 + M^2 p (p - px))/px^2,
@@ -122,13 +122,33 @@ def fnorm(model, p, q, px, g, props):
     return (p * r ** (1.0 / props[P_N]) + p - px) / px
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _spow(n, w):
+    """The one power of w >= 0 the S residuals need: w^beta (n > 1/2, beta = n/(1-n)),
+    w (n = 1/2), w^(1/n - 1) (n < 1/2, beta = 1)."""
+    if n == 0.5:
+        return w
+    if w <= 0.0:
+        return 0.0
+    if n > 0.5:
+        return math.exp(n / (1.0 - n) * math.log(w))
+    return math.exp((1.0 / n - 1.0) * math.log(w))
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props):
     """Residuals of the reduced return mapping in (x = d eps_v^p, w) and everything the
     Jacobian and the tangent need. w = q (OCC, MCC) or rho with q = k g p rho^beta (S).
     Returns a tuple; valid = False when the iterate leaves the domain."""
     p, Kt = pel(pn, dev - x, a, pmin)
     px = pxn * math.exp(b * x)
+    pw = _spow(props[P_N], w) if (model == MODEL_S and w >= 0.0) else 0.0
+    return _eval_at(model, flow, x, w, p, Kt, px, pw, qtr, g, pxn, b, G, props)
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _eval_at(model, flow, x, w, p, Kt, px, pw, qtr, g, pxn, b, G, props):
+    """:func:`_eval` with p(x), K_t(x), p_x(x) and (S) the power ``_spow(n, w)`` given."""
     Mc = props[P_MC]
     M = Mc * g
     valid = p > 0.0 and w >= 0.0
@@ -140,43 +160,57 @@ def _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props):
         n = props[P_N]
         m = 1.0 / n
         ke = k * g
-        beta = n / (1.0 - n) if n > 0.5 else 1.0
-        if w > 0.0:
-            lw = math.log(w)
-            r = math.exp(beta * lw)
-            rm = math.exp(beta * m * lw)
-            t = rm / r                      # w^(beta (m-1))
-            wb1 = r / w                     # w^(beta-1)
-            wbm1 = rm / w                   # w^(beta m - 1)
-            wt1 = t / w                     # w^(beta (m-1) - 1)
+        # powers of w: r = w^beta, rm = w^(beta m), t = w^(beta (m-1)), wb1 = w^(beta-1),
+        # wbm1 = w^(beta m - 1), wt1 = w^(beta (m-1) - 1). For n > 1/2, beta = n/(1-n)
+        # and beta (m - 1) = 1 exactly, so one power (pw = w^beta) is enough; n = 1/2
+        # needs none; n < 1/2 (beta = 1) needs pw = w^(m-1).
+        if n > 0.5:
+            beta = n / (1.0 - n)
+            r = pw
+            wb1 = r / w if w > 0.0 else 0.0
+            rm = r * w
+            t = w
+            wbm1 = r
+            wt1 = 1.0
+        elif n == 0.5:
+            beta = 1.0
+            r = w
+            wb1 = 1.0
+            rm = w * w
+            t = w
+            wbm1 = w
+            wt1 = 1.0
         else:
-            r = 0.0
-            rm = 0.0
-            t = 0.0
-            wb1 = 1.0 if beta == 1.0 else 0.0
-            wbm1 = 0.0
-            wt1 = 1.0 if n >= 0.5 else 0.0
+            beta = 1.0
+            r = w
+            wb1 = 1.0
+            t = pw
+            wt1 = t / w if w > 0.0 else 0.0
+            rm = t * w
+            wbm1 = t
         q = ke * p * r
         Qw = ke * p * beta * wb1
         Qp = ke * r
         Qg = k * p * r
         # R1 = F/p
-        R1 = rm + 1.0 - px / p
-        F_p = px / (p * p)
+        ip = 1.0 / p
+        R1 = rm + 1.0 - px * ip
+        F_p = px * ip * ip
         F_w = beta * m * wbm1
-        F_px = -1.0 / p
+        F_px = -ip
         F_g = 0.0
         if flow == FLOW_ASSOC:
             Pp = 1.0 - (m - 1.0) * rm
-            Pq = m * t / ke
+            ike = 1.0 / ke
+            Pq = m * t * ike
             Pp_p = 0.0
             Pp_w = -(m - 1.0) * F_w
             Pp_px = 0.0
             Pp_g = 0.0
             Pq_p = 0.0
-            Pq_w = m * beta * (m - 1.0) * wt1 / ke
+            Pq_w = m * beta * (m - 1.0) * wt1 * ike
             Pq_px = 0.0
-            Pq_g = -Pq / g
+            Pq_g = -m * t * k * ike * ike     # -Pq/g, dPq/dg with ke = k g
         else:
             eta = ke * r
             de_w = ke * beta * wb1
@@ -243,13 +277,14 @@ def _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props):
             Pq_w = 2.0 / p
             Pq_px = 0.0
             Pq_g = 0.0
-    G3 = 3.0 * G
-    y = (qtr - q) / G3
+    iG3 = 1.0 / (3.0 * G)
+    y = (qtr - q) * iG3
     R2 = y * Pp - x * Pq
-    dR2_p = -Qp / G3 * Pp + y * Pp_p - x * Pq_p
-    dR2_w = -Qw / G3 * Pp + y * Pp_w - x * Pq_w
+    PpG = Pp * iG3
+    dR2_p = -Qp * PpG + y * Pp_p - x * Pq_p
+    dR2_w = -Qw * PpG + y * Pp_w - x * Pq_w
     dR2_px = y * Pp_px - x * Pq_px
-    dR2_g = -Qg / G3 * Pp + y * Pp_g - x * Pq_g
+    dR2_g = -Qg * PpG + y * Pp_g - x * Pq_g
     dpx = b * px
     J11 = -F_p * Kt + F_px * dpx
     J12 = F_w
@@ -258,14 +293,14 @@ def _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props):
     # sensitivities: d/d(dev), d/d(qtr), d/dg
     Se1 = F_p * Kt
     Se2 = dR2_p * Kt
-    Sq2 = Pp / G3
+    Sq2 = PpG
     Sg1 = F_g
     Sg2 = dR2_g
     return (True, R1, R2, J11, J12, J21, J22, Se1, Se2, Sq2, Sg1, Sg2, y,
             p, q, px, Kt, Qw, Qp, Qg)
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _elastic_moduli(pn, v, props):
     kap = props[P_KAP]
     a = v / kap
@@ -278,7 +313,7 @@ def _elastic_moduli(pn, v, props):
     return a, G
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _write_dev_tangent(D, G, fac):
     """D += fac * 2G I_dev (engineering strain -> stress)."""
     for i in range(3):
@@ -288,7 +323,7 @@ def _write_dev_tangent(D, G, fac):
         D[i, i] += fac * G
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
     """One closest-point (backward Euler) return-mapping step. Returns a status code."""
     model = int(props[P_MODEL])
@@ -321,7 +356,27 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
     else:
         gx = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         g, dg = 1.0, 0.0
-    ftr = fnorm(model, ptr, qtr, pxn, g, props)
+    w0 = 0.0
+    pw0 = 0.0
+    if model == MODEL_S:
+        # S trial yield value and the start iterate rho0 = (q/(k p))^(1/beta) with one
+        # power: (q/(k p))^(1/n) = rho0^(beta+1) for n > 1/2 (beta = n/(1-n))
+        if ptr > 0.0:
+            nS = props[P_N]
+            rt = qtr / (props[P_K] * g * ptr)
+            if nS > 0.5:
+                w0 = math.exp((1.0 - nS) / nS * math.log(rt)) if rt > 0.0 else 0.0
+                pw0 = rt                      # w0^beta
+                rmt = rt * w0
+            else:
+                w0 = rt
+                pw0 = _spow(nS, rt)
+                rmt = rt * pw0
+            ftr = (ptr * rmt + ptr - pxn) / pxn
+        else:
+            ftr = 1.0
+    else:
+        ftr = fnorm(model, ptr, qtr, pxn, g, props)
     e_new = (1.0 + en) * math.exp(-dev) - 1.0
     for i in range(7):
         sv_out[i] = sv[i]
@@ -396,11 +451,20 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
         if ptr <= 0.0:
             x = dev
         if model == MODEL_S:
-            p0, _ = pel(pn, dev - x, a, pmin)
-            w = (qtr / (kS * p0)) ** (1.0 / beta)
+            if x == 0.0:
+                w = w0
+            else:
+                # x = dev: p = pn
+                w = qtr / (kS * pn)
+                if beta != 1.0:
+                    w = w ** (1.0 / beta)
         else:
             w = qtr
-        r = _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props)
+        if x == 0.0:
+            # the trial state: p, K_t, p_x and the S power are known
+            r = _eval_at(model, flow, x, w, ptr, Ktr, pxn, pw0, qtr, g, pxn, b, G, props)
+        else:
+            r = _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props)
         conv = False
         nit = 0
         for it in range(maxit):
@@ -520,7 +584,7 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
     return OK
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _finite(x):
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
@@ -528,7 +592,7 @@ def _finite(x):
     return True
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
     """Implicit update with automatic subdivision of the increment (2, 4, ... 2^MAXSUB
     equal parts) when Newton fails. The tangent of a subdivided increment is the
@@ -577,7 +641,7 @@ def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
 
 
 # ====================================================================== explicit
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _grads(model, flow, sig, px, props, fa, ga, gx):
     """Gradient of the raw yield function (tensor components) into ``fa``, flow direction
     into ``ga``; returns (F_norm, F_px, tr(g) = g_p, g_q)."""
@@ -650,7 +714,7 @@ def _grads(model, flow, sig, px, props, fa, ga, gx):
     return Fn, Fpx, Gp, Gq
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _elastic_D(p, a, G, pmin, De):
     K = a * max(p, pmin)
     for i in range(6):
@@ -662,7 +726,7 @@ def _elastic_D(p, a, G, pmin, De):
     _write_dev_tangent(De, G, 1.0)
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _elastic_trial(sig, de, alpha_, a, G, pmin, out):
     pn = (sig[0] + sig[1] + sig[2]) / 3.0
     dev = alpha_ * (de[0] + de[1] + de[2])
@@ -674,7 +738,7 @@ def _elastic_trial(sig, de, alpha_, a, G, pmin, out):
         out[i] = sig[i] + G * alpha_ * de[i]
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _fval(model, sig, px, props):
     p = (sig[0] + sig[1] + sig[2]) / 3.0
     s0 = sig[0] - p
@@ -691,7 +755,7 @@ def _fval(model, sig, px, props):
     return fnorm(model, p, q, px, g, props)
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _plastic_rate(model, flow, sig, px, de, a, b, G, props, dsig, fa, ga, gx, De, Dg):
     """Forward-Euler elastoplastic increment for strain ``de``: writes dsig; returns
     (dpx, dlam * g_p, dlam * g_q)."""
@@ -722,7 +786,7 @@ def _plastic_rate(model, flow, sig, px, de, a, b, G, props, dsig, fa, ga, gx, De
     return dl * b * px * Gp, dl * Gp, dl * Gq
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def explicit_update(sig, sv, de, props, sig_out, sv_out, D):
     """Explicit substepping update (see :func:`_explicit_core`); a failed point keeps its
     input state and reports the status."""
@@ -742,7 +806,7 @@ def explicit_update(sig, sv, de, props, sig_out, sv_out, D):
     return st
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
     """Explicit modified-Euler substepping with error control and consistent drift
     correction (Sloan, Abbo & Sheng 2001). Returns a status code; D = continuum
@@ -990,19 +1054,19 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
 
 
 # ====================================================================== batches
-@njit(cache=True, parallel=True, fastmath=_FM)
+@njit(cache=True, parallel=True, fastmath=_FM, error_model="numpy")
 def implicit_batch(sig, sv, de, props, sig_out, sv_out, D, status):
     for i in prange(sig.shape[0]):
         status[i] = implicit_update(sig[i], sv[i], de[i], props, sig_out[i], sv_out[i], D[i])
 
 
-@njit(cache=True, parallel=True, fastmath=_FM)
+@njit(cache=True, parallel=True, fastmath=_FM, error_model="numpy")
 def explicit_batch(sig, sv, de, props, sig_out, sv_out, D, status):
     for i in prange(sig.shape[0]):
         status[i] = explicit_update(sig[i], sv[i], de[i], props, sig_out[i], sv_out[i], D[i])
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def yield_batch(sig, sv, props, out):
     model = int(props[P_MODEL])
     for i in range(sig.shape[0]):
