@@ -63,9 +63,10 @@ def lode(x3, alpha):
     """g(sin3theta) = M(theta)/M_c (Sheng et al. 2000) and dg/dsin3theta."""
     if alpha == 1.0:
         return 1.0, 0.0
-    a4 = alpha ** 4
+    a2 = alpha * alpha
+    a4 = a2 * a2
     den = 1.0 + a4 - (1.0 - a4) * x3
-    g = (2.0 * a4 / den) ** 0.25
+    g = math.sqrt(math.sqrt(2.0 * a4 / den))
     return g, 0.25 * g * (1.0 - a4) / den
 
 
@@ -83,7 +84,7 @@ def sin3theta_grad(s0, s1, s2, s3, s4, s5):
     t3 = s0 * s3 + s3 * s1 + s4 * s5
     t4 = s0 * s4 + s3 * s5 + s4 * s2
     t5 = s3 * s4 + s1 * s5 + s5 * s2
-    J215 = J2 ** 1.5
+    J215 = J2 * math.sqrt(J2)
     x = C3 * J3 / J215
     if x >= 1.0:
         return 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
