@@ -11,7 +11,7 @@ resumes, a finished run is read back), ``summary.json`` and figures (PNG).
   100, 200, 400, 800 kPa, AC and AE to 60 % axial strain (spheres, not clumps); CSL fit
   e_c = Γ − λ (p/p_a)^ξ with ξ = 0.7 (the paper's value), M from q = M p.
 * 001: 2D (seed 001 scene: radii 0.13–0.33 mm, kn = ks = 1e9 N/m, radius expansion)
-  constant-volume tests at 100, 200, 500, 1000 kPa (μ_prep = 0.2) and drained tests at
+  constant-volume tests at 100, 200, 500, 1000 kPa (μ_prep = 0.5, e0 ≈ 0.25, near critical) and drained tests at
   500 kPa for μ_prep = 0, 0.2, 1.
 * 000: 2D, 5 and 9 mm disks 3:2 by area, kn = 9e9, ks = 3e8 N/m, μ = tan 16°, ρ = 2700,
   dense; from 50 kPa: isotropic to 400 kPa, K0 to σ_axial = 400 kPa, constant p = 50 kPa
@@ -215,7 +215,7 @@ def study_001(n, root):
     from constitutive import paths as P
     out, res = {}, {}
     for p0 in (100e3, 200e3, 500e3, 1000e3):
-        s = sample(root, f"cv_{int(p0 / 1e3)}_n{n}", n=n, dim=2, p0=p0, mu_prep=0.2, mu=0.5,
+        s = sample(root, f"cv_{int(p0 / 1e3)}_n{n}", n=n, dim=2, p0=p0, mu_prep=0.5, mu=0.5,
                    method="expansion", seed=1)
         name = f"CV_{int(p0 / 1e3)}"
         res[name] = go(root, name, s, P.constant_volume_2d(0.25), record_every=0.001,
@@ -556,7 +556,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     root = (Path(a.out) if a.out else ROOT) / a.study
     root.mkdir(parents=True, exist_ok=True)
-    dflt = {"004": 2000, "002": 1000, "001": 600, "000": 600, "003": 1000, "micro": 0}
+    dflt = {"004": 2000, "002": 1000, "001": 2000, "000": 2000, "003": 1000, "micro": 0}
     n = a.n or dflt[a.study]
     if a.study == "micro":
         study_micro(Path(a.out) if a.out else ROOT)
