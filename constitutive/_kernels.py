@@ -541,21 +541,23 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
             Qe = Qw * We + Qp * Pe
             Qq = Qw * Wq + Qp * Pq
             Qgt = Qw * Wg + Qp * Pg + Qg
-            for i in range(6):
-                for j in range(6):
-                    D[i, j] = 0.0
             if iso:
+                for i in range(6):
+                    for j in range(6):
+                        D[i, j] = 0.0
                 for i in range(3):
                     for j in range(3):
                         D[i, j] = Pe
                 _write_dev_tangent(D, G, Qq)
             else:
-                nh0 = st0 / snorm
-                nh1 = st1 / snorm
-                nh2 = st2 / snorm
-                nh3 = st3 / snorm
-                nh4 = st4 / snorm
-                nh5 = st5 / snorm
+                # every entry of D is written below (no zeroing needed)
+                isn = 1.0 / snorm
+                nh0 = st0 * isn
+                nh1 = st1 * isn
+                nh2 = st2 * isn
+                nh3 = st3 * isn
+                nh4 = st4 * isn
+                nh5 = st5 * isn
                 nh = (nh0, nh1, nh2, nh3, nh4, nh5)
                 ratio = q / qtr
                 cg = 2.0 * G * dg
