@@ -730,10 +730,47 @@ def _elastic_D(p, a, G, pmin, De):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
-def _elastic_trial(sig, de, alpha_, a, G, pmin, out):
+def ksec(pn, de, a, pmin):
+    """As :func:`pel`, plus the secant bulk modulus Kb = (p - pn)/de and dKb/dde (exact
+    at de -> 0 by series). Returns (p, K_t, Kb, dKb)."""
+    p, Kt = pel(pn, de, a, pmin)
+    if pn >= pmin and p >= pmin:
+        z = a * de
+        if abs(z) < 1e-3:
+            Kb = a * pn * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))
+            dKb = a * a * pn * (0.5 + z * (1.0 / 3.0 + z * (0.125 + z / 30.0)))
+        else:
+            Kb = pn * math.expm1(z) / de
+            dKb = (Kt - Kb) / de
+    elif pn <= pmin and p <= pmin:
+        Kb = a * pmin
+        dKb = 0.0
+    else:
+        Kb = (p - pn) / de
+        dKb = (Kt - Kb) / de
+    return p, Kt, Kb, dKb
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def _gat(p, a, pmin, G, cnu):
+    """Shear modulus at pressure p: cnu K(p) with constant nu (cnu > 0), else G."""
+    if cnu > 0.0:
+        return cnu * a * max(p, pmin)
+    return G
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def _elastic_trial(sig, de, alpha_, a, G, cnu, pmin, out):
+    """Elastic stress after alpha_ * de. With constant nu (cnu > 0) the deviator uses the
+    secant shear modulus G = cnu (p - pn)/d eps_v, the exact integral of G(p) = cnu K(p)
+    along the straight strain path."""
     pn = (sig[0] + sig[1] + sig[2]) / 3.0
     dev = alpha_ * (de[0] + de[1] + de[2])
-    p, _ = pel(pn, dev, a, pmin)
+    if cnu > 0.0:
+        p, _, Kb, _ = ksec(pn, dev, a, pmin)
+        G = cnu * Kb
+    else:
+        p, _ = pel(pn, dev, a, pmin)
     d3 = dev / 3.0
     for i in range(3):
         out[i] = p + sig[i] - pn + 2.0 * G * (alpha_ * de[i] - d3)
@@ -759,11 +796,12 @@ def _fval(model, sig, px, props):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
-def _plastic_rate(model, flow, sig, px, de, a, b, G, props, dsig, fa, ga, gx, De, Dg):
+def _plastic_rate(model, flow, sig, px, de, a, b, G, cnu, props, dsig, fa, ga, gx, De, Dg):
     """Forward-Euler elastoplastic increment for strain ``de``: writes dsig; returns
-    (dpx, dlam * g_p, dlam * g_q)."""
+    (dpx, dlam * g_p, dlam * g_q). G at the current pressure with constant nu."""
     p = (sig[0] + sig[1] + sig[2]) / 3.0
-    _elastic_D(p, a, G, props[P_PMIN], De)
+    pmin = props[P_PMIN]
+    _elastic_D(p, a, _gat(p, a, pmin, G, cnu), pmin, De)
     Fn, Fpx, Gp, Gq = _grads(model, flow, sig, px, props, fa, ga, gx)
     num = 0.0
     den = 0.0
@@ -831,6 +869,11 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
     v = 1.0 + en if props[P_VMODE] == 0.0 else sv[S_V0]
     pn = (sig[0] + sig[1] + sig[2]) / 3.0
     a, G = _elastic_moduli(pn, v, props)
+    # constant nu: G = cnu K(p) follows the pressure (secant over elastic parts, current
+    # value in every substep); constant G: cnu = 0
+    cnu = 0.0
+    if props[P_EMODE] != 1.0:
+        cnu = 1.5 * (1.0 - 2.0 * props[P_NU]) / (1.0 + props[P_NU])
     b = v / (props[P_LAM] - props[P_KAP])
     dev = de[0] + de[1] + de[2]
     sv_out[S_E] = (1.0 + en) * math.exp(-dev) - 1.0
@@ -841,21 +884,30 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
     Dg = np.empty(6)
     tmp = np.empty(6)
     se = np.empty(6)
-    _elastic_trial(sig, de, 1.0, a, G, pmin, se)
+    _elastic_trial(sig, de, 1.0, a, G, cnu, pmin, se)
     fe = _fval(model, se, px, props)
     if fe <= FTOL:
         sig_out[:] = se
         pe = (se[0] + se[1] + se[2]) / 3.0
-        # secant-consistent elastic tangent: K at the end pressure (exact for the
-        # exponential law), G frozen
-        _, Kt = pel(pn, dev, a, pmin)
+        # tangent of the elastic update: K at the end pressure (exact for the
+        # exponential law); with constant nu the secant G and its dependence on
+        # d eps_v (column term 2 de_dev dG/d eps_v), else constant G
+        _, Kt, Kb, dKb = ksec(pn, dev, a, pmin)
+        Ge = cnu * Kb if cnu > 0.0 else G
         for i in range(6):
             for j in range(6):
                 D[i, j] = 0.0
         for i in range(3):
             for j in range(3):
                 D[i, j] = Kt
-        _write_dev_tangent(D, G, 1.0)
+        _write_dev_tangent(D, Ge, 1.0)
+        if cnu > 0.0:
+            dG = cnu * dKb
+            d3 = dev / 3.0
+            for i in range(6):
+                dsi = 2.0 * (de[i] - d3) if i < 3 else de[i]
+                for j in range(3):
+                    D[i, j] += dsi * dG
         sv_out[S_NIT] = 0.0
         sv_out[S_PLASTIC] = 0.0
         return OK
@@ -868,7 +920,7 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
     if abs(f0) <= FTOL or f0 > 0.0:
         # on the surface: loading or unloading-reloading?
         p0 = pn
-        _elastic_D(p0, a, G, pmin, De)
+        _elastic_D(p0, a, _gat(p0, a, pmin, G, cnu), pmin, De)
         _grads(model, flow, sig, px, props, fa, ga, gx)
         dot = 0.0
         nf = 0.0
@@ -888,7 +940,7 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
             found = False
             for kk in range(1, 21):
                 al = kk / 20.0
-                _elastic_trial(sig, de, al, a, G, pmin, tmp)
+                _elastic_trial(sig, de, al, a, G, cnu, pmin, tmp)
                 fv = _fval(model, tmp, px, props)
                 if fv < -FTOL:
                     a0 = al
@@ -901,7 +953,7 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
     if a1 > 0.0:
         for it in range(60):
             al = a1 - F1 * (a1 - a0) / (F1 - F0)
-            _elastic_trial(sig, de, al, a, G, pmin, tmp)
+            _elastic_trial(sig, de, al, a, G, cnu, pmin, tmp)
             Fn = _fval(model, tmp, px, props)
             if abs(Fn) <= FTOL:
                 break
@@ -915,7 +967,7 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
         alpha_el = al
     else:
         alpha_el = 0.0
-    _elastic_trial(sig, de, alpha_el, a, G, pmin, se)
+    _elastic_trial(sig, de, alpha_el, a, G, cnu, pmin, se)
     # --- plastic substepping over (1 - alpha_el) de
     s = se.copy()
     dr = np.empty(6)
@@ -937,7 +989,7 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
             return MAX_SUBSTEPS
         for i in range(6):
             dsub[i] = dT * dr[i]
-        dpx1, dv1, dq1 = _plastic_rate(model, flow, s, px, dsub, a, b, G, props, ds1,
+        dpx1, dv1, dq1 = _plastic_rate(model, flow, s, px, dsub, a, b, G, cnu, props, ds1,
                                        fa, ga, gx, De, Dg)
         for i in range(6):
             s2[i] = s[i] + ds1[i]
@@ -948,7 +1000,7 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
             if dT < 1e-12:
                 return NO_CONVERGENCE
             continue
-        dpx2, dv2, dq2 = _plastic_rate(model, flow, s2, px2, dsub, a, b, G, props, ds2,
+        dpx2, dv2, dq2 = _plastic_rate(model, flow, s2, px2, dsub, a, b, G, cnu, props, ds2,
                                        fa, ga, gx, De, Dg)
         err = 0.0
         nrm = 0.0
@@ -982,7 +1034,7 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
             if abs(Fn) <= FTOL:
                 break
             p = (s[0] + s[1] + s[2]) / 3.0
-            _elastic_D(p, a, G, pmin, De)
+            _elastic_D(p, a, _gat(p, a, pmin, G, cnu), pmin, De)
             _, Fpx, Gp, Gq = _grads(model, flow, s, px, props, fa, ga, gx)
             # raw F = Fn * scale
             scale = px * px if model == MODEL_MCC else px
@@ -1022,6 +1074,10 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
         dT = min(dT * max(fac, 0.1), 1.0 - T)
         if dT <= 0.0:
             break
+    if abs(_fval(model, s, px, props)) > FTOL:
+        # drift correction did not reach the surface (seen only next to the S apex,
+        # p << p_min): not a silent result, the caller falls back to the implicit return
+        return NO_CONVERGENCE
     sig_out[:] = s
     sv_out[S_PX] = px
     sv_out[S_EVP] = sv[S_EVP] + evp
@@ -1030,7 +1086,7 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
     sv_out[S_PLASTIC] = 1.0
     # continuum elastoplastic tangent at the final state
     p = (s[0] + s[1] + s[2]) / 3.0
-    _elastic_D(p, a, G, pmin, De)
+    _elastic_D(p, a, _gat(p, a, pmin, G, cnu), pmin, De)
     _, Fpx, Gp, Gq = _grads(model, flow, s, px, props, fa, ga, gx)
     den = -Fpx * b * px * Gp
     fD = np.zeros(6)
