@@ -169,3 +169,46 @@ def test_stability_battery(name, integrator):
     assert (~ok).sum() <= N // 500, failures
     print(f"{name} {integrator}: {int(ok.sum())} ok, failures {failures}, "
           f"implicit fallbacks {int(np.sum(r.statev[ok, K.S_NIT] < 0))}")
+
+
+def test_explicit_constant_nu_elastic_step_is_exact():
+    """Constant nu, elastic increment: the explicit integrator uses the secant shear
+    modulus G = c (p - p_n)/d eps_v (c = 3(1 - 2 nu)/(2(1 + nu))), which is the exact
+    integral of dq = 3 G(p) d eps_q with G(p) = c K(p) along the straight strain path;
+    its tangent (including dG/d eps_v) matches central differences."""
+    nu = 0.25
+    m = make(MCC(1.2), nu=nu, v_update=False)
+    sig, sv = m.initial_state(p0=100e3, e0=0.8, OCR=5)
+    de = np.array([0.015, 0.005, 0.006, 0.002, -0.001, 0.0015])
+    r = update(sig, sv, de, m, integrator="explicit", convention="soil")
+    assert r.statev[K.S_PLASTIC] == 0.0
+    pn = sig[:3].mean()
+    a = (1 + sv[K.S_E]) / m.elasticity.kappa
+    dev = de[:3].sum()
+    p = pn * np.exp(a * dev)
+    Gs = 1.5 * (1 - 2 * nu) / (1 + nu) * (p - pn) / dev
+    ref = sig.copy()
+    ref[:3] += p - pn + 2 * Gs * (de[:3] - dev / 3)
+    ref[3:] += Gs * de[3:]
+    assert np.max(np.abs(r.stress - ref)) <= 1e-12 * np.max(np.abs(ref))
+    # the implicit integrator freezes G at its start value: ~5 % error here (documented)
+    ri = update(sig, sv, de, m, integrator="implicit", convention="soil")
+    assert np.max(np.abs(ri.stress - ref)) > 1e-2 * np.max(np.abs(ref))
+    h = 1e-7
+    D = np.zeros((6, 6))
+    for j in range(6):
+        dp = de.copy(); dp[j] += h
+        dm = de.copy(); dm[j] -= h
+        D[:, j] = (update(sig, sv, dp, m, integrator="explicit", convention="soil").stress
+                   - update(sig, sv, dm, m, integrator="explicit", convention="soil").stress) / (2 * h)
+    assert np.max(np.abs(r.ddsdde - D)) <= 1e-6 * np.max(np.abs(D))
+    # small volumetric strain: the series branch of the secant modulus
+    de2 = np.array([1e-6, -0.7e-6, -0.3e-6 + 1e-9, 2e-6, 0, 0])
+    r2 = update(sig, sv, de2, m, integrator="explicit", convention="soil")
+    D2 = np.zeros((6, 6))
+    for j in range(6):
+        dp = de2.copy(); dp[j] += 1e-9
+        dm = de2.copy(); dm[j] -= 1e-9
+        D2[:, j] = (update(sig, sv, dp, m, integrator="explicit", convention="soil").stress
+                    - update(sig, sv, dm, m, integrator="explicit", convention="soil").stress) / 2e-9
+    assert np.max(np.abs(r2.ddsdde - D2)) <= 1e-6 * np.max(np.abs(D2))
