@@ -32,14 +32,19 @@ from constitutive import _kernels as K  # noqa: E402
 from constitutive.model import (CriticalStateModel, HypoElastic, Hardening, MCC,  # noqa: E402
                                 SSurface)
 
-# constant G: with constant nu both integrators freeze G at its start value over the
-# increment, a first-order elastic error (~25 % at 5 % volumetric strain) that would hide
-# the plastic integration error these maps are about (see docs/constitutive.md)
+# constant G for the main maps: with constant nu the implicit integrator freezes G at its
+# start value over the increment, a first-order elastic error that would hide the plastic
+# integration error these maps are about. The third row, MCC with constant nu = 0.25,
+# measures exactly that (the explicit integrator uses the secant G over elastic parts and
+# G(p) in every substep; see docs/constitutive.md); no CPU chart for it.
 EL = HypoElastic(kappa=0.05, G=10e6)
+EL_NU = HypoElastic(kappa=0.05, nu=0.25)
 MODELS = {"MCC": lambda **kw: CriticalStateModel(EL, MCC(1.2), Hardening(0.2), v_update=False,
                                                   **kw),
           "S (k=1.31, n=0.7)": lambda **kw: CriticalStateModel(
-              EL, SSurface(k=1.31, n=0.7), Hardening(0.2), v_update=False, **kw)}
+              EL, SSurface(k=1.31, n=0.7), Hardening(0.2), v_update=False, **kw),
+          "MCC-nu (nu=0.25)": lambda **kw: CriticalStateModel(
+              EL_NU, MCC(1.2), Hardening(0.2), v_update=False, **kw)}
 
 
 def run(m, sig, sv, de, integrator, nsub=1):
@@ -73,7 +78,8 @@ def main(argv=None):
     de[:, 2] = (R * np.cos(PHI)).ravel()
     de[:, 0] = de[:, 1] = (R * np.sin(PHI)).ravel()
     summary = {"max_rel_error": {}, "median_rel_error": {}, "cpu_vs_error": {}}
-    fig, axes = plt.subplots(2, 2, figsize=(10, 9), subplot_kw={"projection": "polar"})
+    fig, axes = plt.subplots(len(MODELS), 2, figsize=(10, 4.5 * len(MODELS)),
+                             subplot_kw={"projection": "polar"})
     fig2, ax2 = plt.subplots(figsize=(6, 4.5))
     for row, (name, mk) in enumerate(MODELS.items()):
         m = mk()
@@ -93,6 +99,8 @@ def main(argv=None):
             cs = ax.contourf(PHI.T, R.T * 100, E.T, levels=np.arange(-12, 0.5, 1), cmap="viridis")
             ax.set_title(f"{name}, {integ}\nlog10 rel. error; radius = |d eps| (%)", fontsize=9)
             fig.colorbar(cs, ax=ax, shrink=0.7)
+            if name.startswith("MCC-nu"):
+                continue
             # error against CPU time (all increments of the map at once)
             pts = []
             settings = ([1, 2, 4, 8, 16, 32] if integ == "implicit"
