@@ -529,9 +529,10 @@ def study_micro(root_all):
                                                noncoax=float(np.nanmean(nc[m])))
             m1 = gm > 0.01
             o[k] = dict(alpha_min=float(np.nanmin(al[m1])), alpha_max=float(np.nanmax(al[m1])), bands=bands)
-            a1.plot(gm * 100, al, "-", label=f"{k} α (stress)")
-            a1.plot(gm * 100, be, ":", label=f"{k} β (total strain rate)")
-            a2.plot(gm * 100, nc, "-", label=k)
+            c = "C%d" % ("SS_200", "SS_400", "SS_600", "SSK0_200", "SSK0_400", "SSK0_600").index(k)
+            a1.plot(gm * 100, al, "-", color=c, label=f"{k} α")
+            a1.plot(gm * 100, be, ":", color=c, label=f"{k} β")
+            a2.plot(gm * 100, nc, "-", color=c, label=k)
         a1.axhspan(27, 45, color="grey", alpha=0.15)
         a1.set(xlabel="γ (%)", ylabel="angle from vertical (deg)", title="α, β (grey: seed 003's 27–45°)")
         a2.set(xlabel="γ (%)", ylabel="α − β (deg)", title="noncoaxiality")
