@@ -11,8 +11,8 @@ safety factor = dt/dt_crit = 0.334, i.e. the peri-triax dt = 1.5076e-6 s):
 
 * inertia number I ∈ {1e-2, 3e-3, 1e-3, 3e-4, 1e-4} at N = 2000, seed 0
   (reference: I = 1e-4);
-* particle count N ∈ {500, 1000, 2000, 4000, 8000}, several seeds per N (3, 3, 3, 1, 1)
-  at I = 1e-3 (reference: N = 8000); the error of a setting is the RMS over its seeds of
+* particle count N ∈ {500, 1000, 2000, 4000, 8000}, several seeds per N (3, 3, 3, 2, 2)
+  at I = 1e-3 (reference: the mean of the N = 8000 seeds); the error of a setting is the RMS over its seeds of
   (value − reference), so it contains the sample-to-sample scatter;
 * safety factor ∈ {0.1, 0.2, 0.334, 0.5, 0.7} at N = 2000, I = 1e-3, seed 0
   (reference: 0.1). The dt of the sheared copy is set to safety · dt_crit (the compaction
@@ -46,7 +46,7 @@ BASE = dict(n=2000, inertia=1e-3, safety=None, seed=0)   # safety None = peri-tr
 
 FULL = dict(
     I=[1e-2, 3e-3, 1e-3, 3e-4, 1e-4],
-    N={500: (0, 1, 2), 1000: (0, 1, 2), 2000: (0, 1, 2), 4000: (0,), 8000: (0,)},
+    N={500: (0, 1, 2), 1000: (0, 1, 2), 2000: (0, 1, 2), 4000: (0, 1), 8000: (0, 1)},
     sf=[0.1, 0.2, 0.5, 0.7],
 )
 QUICK = dict(
