@@ -32,19 +32,24 @@ from constitutive import _kernels as K  # noqa: E402
 from constitutive.model import (CriticalStateModel, HypoElastic, Hardening, MCC,  # noqa: E402
                                 SSurface)
 
-# constant G for the main maps: with constant nu the implicit integrator freezes G at its
-# start value over the increment, a first-order elastic error that would hide the plastic
-# integration error these maps are about. The third row, MCC with constant nu = 0.25,
-# measures exactly that (the explicit integrator uses the secant G over elastic parts and
-# G(p) in every substep; see docs/constitutive.md); no CPU chart for it.
+# constant G for the main maps: with constant nu the default implicit return freezes G at
+# its start value over the increment, a first-order elastic error that would hide the
+# plastic integration error these maps are about. The third row, MCC with constant
+# nu = 0.25, measures exactly that (the explicit integrator uses the secant G over elastic
+# parts and G(p) in every substep); the fourth row is the implicit return with
+# secant_G=True (G = c (p - p_n)/d eps_v^e over the increment); see docs/constitutive.md.
+# No CPU chart for these two rows.
 EL = HypoElastic(kappa=0.05, G=10e6)
 EL_NU = HypoElastic(kappa=0.05, nu=0.25)
+EL_SEC = HypoElastic(kappa=0.05, nu=0.25, secant_G=True)
 MODELS = {"MCC": lambda **kw: CriticalStateModel(EL, MCC(1.2), Hardening(0.2), v_update=False,
                                                   **kw),
           "S (k=1.31, n=0.7)": lambda **kw: CriticalStateModel(
               EL, SSurface(k=1.31, n=0.7), Hardening(0.2), v_update=False, **kw),
           "MCC-nu (nu=0.25)": lambda **kw: CriticalStateModel(
-              EL_NU, MCC(1.2), Hardening(0.2), v_update=False, **kw)}
+              EL_NU, MCC(1.2), Hardening(0.2), v_update=False, **kw),
+          "MCC-nu-secant (nu=0.25, secant_G)": lambda **kw: CriticalStateModel(
+              EL_SEC, MCC(1.2), Hardening(0.2), v_update=False, **kw)}
 
 
 def run(m, sig, sv, de, integrator, nsub=1):

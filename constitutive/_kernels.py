@@ -324,9 +324,57 @@ def _write_dev_tangent(D, G, fac):
         D[i, i] += fac * G
 
 
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _trial_sec(sn, dx, G, alpha):
+    """Trial deviator st = sn + G dx (dx = (2 de_dev, gamma)) for a given G, with
+    snorm, q_tr, d snorm/dG, the Lode data and dg/dG."""
+    st = (sn[0] + G * dx[0], sn[1] + G * dx[1], sn[2] + G * dx[2],
+          sn[3] + G * dx[3], sn[4] + G * dx[4], sn[5] + G * dx[5])
+    snorm = math.sqrt(st[0] * st[0] + st[1] * st[1] + st[2] * st[2]
+                      + 2.0 * (st[3] * st[3] + st[4] * st[4] + st[5] * st[5]))
+    hG = 0.0
+    if snorm > 0.0:
+        hG = (st[0] * dx[0] + st[1] * dx[1] + st[2] * dx[2]
+              + 2.0 * (st[3] * dx[3] + st[4] * dx[4] + st[5] * dx[5])) / snorm
+    if alpha != 1.0 and snorm > 0.0:
+        gx = sin3theta_grad(st[0], st[1], st[2], st[3], st[4], st[5])
+        g, dg = lode(gx[0], alpha)
+        gG = dg * (gx[1] * dx[0] + gx[2] * dx[1] + gx[3] * dx[2]
+                   + 2.0 * (gx[4] * dx[3] + gx[5] * dx[4] + gx[6] * dx[5]))
+    else:
+        gx = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        g, dg, gG = 1.0, 0.0, 0.0
+    return st, snorm, SQ32 * snorm, hG, gx, g, dg, gG
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _eval_sec(model, flow, x, w, dev, pn, pxn, a, b, pmin, cnu, sn, dx, alpha, props):
+    """:func:`_eval` with the secant shear modulus G = cnu (p - pn)/(dev - x) of the
+    elastic volumetric strain (constant nu, ``secant_G``): q_tr and the Lode angle of the
+    trial deviator depend on x through G; their derivatives enter J and S_e."""
+    p, Kt, Kb, dKb = ksec(pn, dev - x, a, pmin)
+    G = cnu * Kb
+    Gp = cnu * dKb
+    px = pxn * math.exp(b * x)
+    st, snorm, qtr, hG, gx, g, dg, gG = _trial_sec(sn, dx, G, alpha)
+    pw = _spow(props[P_N], w) if (model == MODEL_S and w >= 0.0) else 0.0
+    r = _eval_at(model, flow, x, w, p, Kt, px, pw, qtr, g, pxn, b, G, props)
+    if not r[0]:
+        return r
+    # dR/dG at fixed x, w: via y = (q_tr - q)/(3G) (-3 y Sq2, Sq2 = Pp/(3G)), q_tr, g
+    SG1 = r[10] * gG
+    SG2 = -3.0 * r[12] * r[9] + r[9] * SQ32 * hG + r[11] * gG
+    return (True, r[1], r[2], r[3] - SG1 * Gp, r[4], r[5] - SG2 * Gp, r[6],
+            r[7] + SG1 * Gp, r[8] + SG2 * Gp, r[9], r[10], r[11], r[12],
+            r[13], r[14], r[15], r[16], r[17], r[18], r[19])
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy")
-def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
-    """One closest-point (backward Euler) return-mapping step. Returns a status code."""
+def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent, sec):
+    """One closest-point (backward Euler) return-mapping step. Returns a status code.
+    ``sec``: None (G frozen at its start value) or c = 3(1-2nu)/(2(1+nu)) for the secant
+    shear modulus (secant_G); None compiles a specialisation without the secant code
+    (Numba prunes the ``sec is not None`` branches)."""
     model = int(props[P_MODEL])
     flow = int(props[P_FLOW])
     pmin = props[P_PMIN]
@@ -338,7 +386,18 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
     b = v / (props[P_LAM] - props[P_KAP])
     dev = de[0] + de[1] + de[2]
     d3 = dev / 3.0
-    # trial deviator (G frozen over the increment)
+    # secant_G (constant nu): G = cnu (p - pn)/d eps_v^e over the increment; else G
+    # frozen at its start value
+    cnu = 0.0
+    Gp = 0.0
+    sn = (sig[0] - pn, sig[1] - pn, sig[2] - pn, sig[3], sig[4], sig[5])
+    dxs = (2.0 * (de[0] - d3), 2.0 * (de[1] - d3), 2.0 * (de[2] - d3), de[3], de[4], de[5])
+    if sec is not None:
+        cnu = sec
+        _, _, Kb0, dKb0 = ksec(pn, dev, a, pmin)
+        G = cnu * Kb0
+        Gp = cnu * dKb0
+    # trial deviator
     st0 = sig[0] - pn + 2.0 * G * (de[0] - d3)
     st1 = sig[1] - pn + 2.0 * G * (de[1] - d3)
     st2 = sig[2] - pn + 2.0 * G * (de[2] - d3)
@@ -400,6 +459,10 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
                 for j in range(3):
                     D[i, j] = Ktr
             _write_dev_tangent(D, G, 1.0)
+            if sec is not None:
+                for i in range(6):
+                    for j in range(3):
+                        D[i, j] += dxs[i] * Gp
         return OK
     # ---------------------------------------------------------------- plastic
     tol = props[P_TOL]
@@ -425,14 +488,19 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
             if abs(rv) < 1e-15 or abs(dx) < 1e-16:
                 okv = True
                 break
-        if okv and xv > 0.0 and qtr / (3.0 * G) * props[P_MC] * g <= xv:
+        Gv, qv, gv = G, qtr, g
+        if sec is not None and okv:
+            _, _, Kbv, _ = ksec(pn, dev - xv, a, pmin)
+            Gv = cnu * Kbv
+            _, _, qv, _, _, gv, _, _ = _trial_sec(sn, dxs, Gv, alpha)
+        if okv and xv > 0.0 and qv / (3.0 * Gv) * props[P_MC] * gv <= xv:
             vertex = True
             pv, Kv = pel(pn, dev - xv, a, pmin)
             p = pv
             q = 0.0
             px = pxn * math.exp(b * xv)
             x = xv
-            y = qtr / (3.0 * G)
+            y = qv / (3.0 * Gv)
             nit = 1
             if want_tangent:
                 # d ln p = (Kv/p)(d dev - dx) = b dx
@@ -461,7 +529,10 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
                     w = w ** (1.0 / beta)
         else:
             w = qtr
-        if x == 0.0:
+        if sec is not None:
+            r = _eval_sec(model, flow, x, w, dev, pn, pxn, a, b, pmin, cnu, sn, dxs, alpha,
+                          props)
+        elif x == 0.0:
             # the trial state: p, K_t, p_x and the S power are known
             r = _eval_at(model, flow, x, w, ptr, Ktr, pxn, pw0, qtr, g, pxn, b, G, props)
         else:
@@ -495,8 +566,12 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
             for ls in range(30):
                 # projected step: q (or rho) stays non-negative
                 wn = max(w + step * dw, 0.0)
-                rn = _eval(model, flow, x + step * dx, wn, dev, qtr, g, pn, pxn, a, b,
-                           pmin, G, props)
+                if sec is not None:
+                    rn = _eval_sec(model, flow, x + step * dx, wn, dev, pn, pxn, a, b, pmin,
+                                   cnu, sn, dxs, alpha, props)
+                else:
+                    rn = _eval(model, flow, x + step * dx, wn, dev, qtr, g, pn, pxn, a, b,
+                               pmin, G, props)
                 if rn[0]:
                     m1 = rn[1] * rn[1] + rn[2] * rn[2]
                     if m1 <= (1.0 - 1e-4 * step) * merit0 or m1 < 1e-28:
@@ -516,6 +591,15 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
         q = r[14]
         px = r[15]
         y = r[12]
+        gG = 0.0
+        hG = 0.0
+        if sec is not None:
+            # trial data at the converged G = cnu (p - pn)/(dev - x)
+            _, _, Kbx, dKbx = ksec(pn, dev - x, a, pmin)
+            G = cnu * Kbx
+            Gp = cnu * dKbx
+            st, snorm, qtr, hG, gx, g, dg, gG = _trial_sec(sn, dxs, G, alpha)
+            st0, st1, st2, st3, st4, st5 = st
         if want_tangent:
             J11 = r[3]
             J12 = r[4]
@@ -549,6 +633,10 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
                     for j in range(3):
                         D[i, j] = Pe
                 _write_dev_tangent(D, G, Qq)
+                if sec is not None:
+                    for i in range(6):
+                        for j in range(3):
+                            D[i, j] += Qq * dxs[i] * Gp * (1.0 - Xe)
             else:
                 # every entry of D is written below (no zeroing needed)
                 isn = 1.0 / snorm
@@ -568,6 +656,15 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent):
                     for i in range(6):
                         mi = 1.0 if i < 3 else 0.0
                         D[i, j] = mi * aj + SQ23 * nh[i] * bj - ratio * 2.0 * G * nh[i] * nh[j]
+                    if sec is not None:
+                        # dG/d eps_j through the elastic volumetric strain dev - x, and
+                        # the trial deviator's dependence on G (magnitude, direction, g)
+                        dGj = Gp * ((1.0 - Xe) * mj - Xq * SQ6 * G * nh[j]
+                                    - Xg * cg * gx[j + 1])
+                        bGj = Qg * gG * dGj
+                        for i in range(6):
+                            D[i, j] += (SQ23 * nh[i] * bGj
+                                        + ratio * (dxs[i] - nh[i] * hG) * dGj)
                 _write_dev_tangent(D, G, ratio)
     if vertex:
         ratio = 0.0
@@ -606,7 +703,11 @@ def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
         for i in range(sv.shape[0]):
             sv_out[i] = sv[i]
         return BAD_INPUT
-    st = implicit_step(sig, sv, de, props, sig_out, sv_out, D, True)
+    sec = 1.5 * (1.0 - 2.0 * props[P_NU]) / (1.0 + props[P_NU])
+    if props[P_EMODE] == 2.0:
+        st = implicit_step(sig, sv, de, props, sig_out, sv_out, D, True, sec)
+    else:
+        st = implicit_step(sig, sv, de, props, sig_out, sv_out, D, True, None)
     if st == OK:
         return OK
     maxsub = int(props[P_MAXSUB])
@@ -626,7 +727,10 @@ def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
         ok = True
         tot = 0.0
         for k in range(nsub):
-            st = implicit_step(s_a, v_a, dd, props, s_b, v_b, D, k == nsub - 1)
+            if props[P_EMODE] == 2.0:
+                st = implicit_step(s_a, v_a, dd, props, s_b, v_b, D, k == nsub - 1, sec)
+            else:
+                st = implicit_step(s_a, v_a, dd, props, s_b, v_b, D, k == nsub - 1, None)
             if st != OK:
                 ok = False
                 break

@@ -72,11 +72,14 @@ class HypoElastic:
     nu: Optional[float] = 0.3
     G: Optional[float] = None
     p_min: float = 1.0e3
+    secant_G: bool = False
 
     def __post_init__(self):
         _num("kappa", self.kappa, 0.0, None)
         if self.G is not None:
             _num("G", self.G, 0.0, None)
+            if self.secant_G:
+                raise ValueError("secant_G: only with constant nu (G must be None)")
         else:
             _num("nu", self.nu, -1.0, 0.5)
         _num("p_min", self.p_min, 0.0, None)
@@ -202,7 +205,7 @@ class CriticalStateModel:
         p[K.P_LAM] = self.hardening.lam
         p[K.P_KAP] = el.kappa
         p[K.P_NU] = 0.0 if el.nu is None else el.nu
-        p[K.P_EMODE] = 1.0 if el.G is not None else 0.0
+        p[K.P_EMODE] = 1.0 if el.G is not None else (2.0 if el.secant_G else 0.0)
         p[K.P_G] = 0.0 if el.G is None else el.G
         p[K.P_PMIN] = el.p_min
         p[K.P_FLOW] = K.FLOW_ASSOC if self.flow == "associated" else K.FLOW_MCC

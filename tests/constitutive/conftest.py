@@ -7,8 +7,8 @@ from constitutive.model import (CriticalStateModel, HypoElastic, MCC, OCC, SSurf
 LAM, KAP = 0.2, 0.05
 
 
-def make(surface, flow="associated", nu=0.25, G=None, **kw):
-    el = HypoElastic(kappa=KAP, nu=None if G else nu, G=G)
+def make(surface, flow="associated", nu=0.25, G=None, secant_G=False, **kw):
+    el = HypoElastic(kappa=KAP, nu=None if G else nu, G=G, secant_G=secant_G)
     return CriticalStateModel(el, surface, Hardening(LAM), flow=flow, **kw)
 
 

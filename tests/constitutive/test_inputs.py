@@ -52,3 +52,9 @@ def test_bad_states_and_increments():
         m.initial_state(p0=100e3, e0=0.8, OCR=0.5)
     with pytest.raises(ValueError, match=r"p0 = -1.0 is outside"):
         m.initial_state(p0=-1.0, e0=0.8)
+
+
+def test_secant_G_needs_constant_nu():
+    from constitutive.model import HypoElastic
+    with pytest.raises(ValueError, match="secant_G"):
+        HypoElastic(kappa=0.05, G=10e6, secant_G=True)

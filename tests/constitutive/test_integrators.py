@@ -82,6 +82,29 @@ def test_consistent_tangent_matches_finite_differences(name):
     assert checked >= 10
 
 
+@pytest.mark.parametrize("name", list(MODELS))
+def test_secant_G_consistent_tangent_matches_finite_differences(name):
+    """Implicit return with the secant shear modulus (constant nu, secant_G=True): G
+    depends on the unknown elastic volumetric strain, so q_tr and the trial Lode angle do
+    too; the tangent must still match central differences, plastic and elastic."""
+    # tol 1e-14: the secant modulus adds round-off to the residual, whose floor can sit
+    # between 1e-15 and 1e-14 on the dry side
+    m = MODELS[name](tol=1e-14, secant_G=True)
+    rng = np.random.default_rng(12)
+    sig, sv = _random_states(m, 40, rng, pmin_frac=0.0)
+    checked = [0, 0]
+    for i in range(40):
+        de = rng.normal(size=6) * 2e-3
+        de[:3] += 2e-3 if i % 4 else -2e-3
+        r = update(sig[i], sv[i], de, m, convention="soil")
+        assert r.status == 0
+        Dfd = _fd_tangent(m, sig[i], sv[i], de, 1e-6 * np.linalg.norm(de))
+        err = np.abs(r.ddsdde - Dfd).max() / np.abs(Dfd).max()
+        assert err <= 1e-6, (i, err, r.statev[K.S_PLASTIC])
+        checked[int(r.statev[K.S_PLASTIC])] += 1
+    assert checked[1] >= 10 and checked[0] >= 3
+
+
 @pytest.mark.parametrize("integrator", ["implicit", "explicit"])
 def test_elastic_plastic_transition_and_unloading(integrator):
     m = make(MCC(1.2))
@@ -130,9 +153,15 @@ def test_fe_convention_is_the_soil_convention_flipped():
 
 
 @pytest.mark.parametrize("integrator", ["implicit", "explicit"])
-@pytest.mark.parametrize("name", ["OCC", "MCC", "S07", "S03", "S07-camclay"])
+@pytest.mark.parametrize("name", ["OCC", "MCC", "S07", "S03", "S07-camclay", "MCC+secant",
+                                  "S07+secant"])
 def test_stability_battery(name, integrator):
-    m = MODELS[name]()
+    if name.endswith("+secant"):
+        if integrator == "explicit":
+            pytest.skip("secant_G concerns the implicit integrator only")
+        m = MODELS[name.split("+")[0]](secant_G=True)
+    else:
+        m = MODELS[name]()
     rng = np.random.default_rng(zlib.crc32(f"{name}-{integrator}".encode()))
     N = 10_000
     sig, sv = _random_states(m, N, rng)
@@ -191,9 +220,14 @@ def test_explicit_constant_nu_elastic_step_is_exact():
     ref[:3] += p - pn + 2 * Gs * (de[:3] - dev / 3)
     ref[3:] += Gs * de[3:]
     assert np.max(np.abs(r.stress - ref)) <= 1e-12 * np.max(np.abs(ref))
-    # the implicit integrator freezes G at its start value: ~5 % error here (documented)
+    # the implicit integrator freezes G at its start value by default: ~5 % error here
+    # (documented); with secant_G=True it uses the same secant modulus: exact
     ri = update(sig, sv, de, m, integrator="implicit", convention="soil")
     assert np.max(np.abs(ri.stress - ref)) > 1e-2 * np.max(np.abs(ref))
+    ms = make(MCC(1.2), nu=nu, v_update=False, secant_G=True)
+    rs = update(sig, sv, de, ms, integrator="implicit", convention="soil")
+    assert np.max(np.abs(rs.stress - ref)) <= 1e-12 * np.max(np.abs(ref))
+    assert np.max(np.abs(rs.ddsdde - r.ddsdde)) <= 1e-10 * np.max(np.abs(r.ddsdde))
     h = 1e-7
     D = np.zeros((6, 6))
     for j in range(6):
