@@ -66,7 +66,11 @@ class HypoElastic:
 
     Hypoelastic, hence not derivable from an energy: closed stress cycles can create or
     dissipate energy (Zytynski et al. 1978); with constant G the law is conservative in
-    shear only. Within an increment G is frozen at its start value (documented choice).
+    shear only. Within an increment (constant nu) the implicit return freezes G at its
+    start value, or with ``secant_G=True`` uses the secant G = c (p - p_n)/d eps_v^e,
+    c = 3(1 - 2 nu)/(2(1 + nu)), coupled into the return (exact consistent tangent, about
+    35 % more CPU); the explicit integrator always uses the secant G over elastic parts
+    and G(p) in its substeps (docs/constitutive.md).
     """
     kappa: float
     nu: Optional[float] = 0.3
