@@ -88,6 +88,8 @@ class Simulation:
     safety : fraction of the critical step used when ``dt`` is not given, in (0, 1]
     skin : Verlet skin, m; default 0.04 × mean radius (fastest in benchmarks/dem_throughput.py)
     threads : Numba threads for the force loops (results do not depend on it)
+    sort : reorder the particles by cell-list bin for cache locality (default); particle k
+        of the simulation is then particle ``order[k]`` of the input
     """
 
     def __init__(self, particles: Particles, cell, law: ContactLaw | None = None, *,
@@ -119,11 +121,13 @@ class Simulation:
         if threads is not None:
             if not (1 <= threads <= numba.config.NUMBA_NUM_THREADS):
                 raise ValueError(f"threads must be in [1, {numba.config.NUMBA_NUM_THREADS}]")
+        order = spatial_order(particles.positions, h) if sort else np.arange(particles.n)
         if sort:
-            order = spatial_order(particles.positions, h)
             particles = Particles(dim, *(np.ascontiguousarray(getattr(particles, f)[order]) for f in
                                          ("positions", "radius", "density", "velocities",
                                           "angular_velocities")))
+        #: particle k of this simulation is particle ``order[k]`` of the input
+        self.order = order
         self.particles = particles
         self.dim = dim
         self.law = law
@@ -544,7 +548,7 @@ class Simulation:
         tmp = path.with_name(path.name + ".tmp.npz")
         np.savez(tmp, meta=json.dumps(meta), p_positions=p.positions, p_radius=p.radius,
                  p_density=p.density, p_vel=p.velocities, p_ang=p.angular_velocities,
-                 **self._a)
+                 p_order=self.order, **self._a)
         tmp.replace(path)  # atomic: a crash never leaves a half-written checkpoint
         return path
 
@@ -557,11 +561,13 @@ class Simulation:
             parts = Particles(meta["dim"], d["p_positions"], d["p_radius"], d["p_density"],
                               d["p_vel"], d["p_ang"])
             arrays = {k: d[k].copy() for k in d.files if k != "meta" and not k.startswith("p_")}
+            order = d["p_order"].copy() if "p_order" in d.files else np.arange(len(d["p_radius"]))
         if law is None:
             law = ContactLaw.from_dict(meta["law"])
         elif law.to_dict() != meta["law"]:
             raise ValueError("law differs from the one stored in the checkpoint")
         sim = cls.__new__(cls)
+        sim.order = order
         sim.particles = parts
         sim.dim = meta["dim"]
         sim.law = law

@@ -126,6 +126,16 @@ def _state(sim):
     return [a["pdat"].copy(), a["hs"].copy(), a["h"].copy(), a["acc"].copy()]
 
 
+def test_spatial_sort_keeps_the_input_mapping(tmp_path):
+    parts, cell = random_packing(100, dim=3, seed=4)
+    sim = Simulation(parts, cell)
+    assert not np.array_equal(sim.order, np.arange(100))
+    np.testing.assert_array_equal(sim.positions, parts.positions[sim.order])
+    np.testing.assert_array_equal(sim.radius, parts.radius[sim.order])
+    sim.save_checkpoint(tmp_path / "c.npz")
+    np.testing.assert_array_equal(Simulation.load_checkpoint(tmp_path / "c.npz").order, sim.order)
+
+
 def test_checkpoint_resume_is_bit_identical(packing3d, tmp_path):
     ref = Simulation.load_checkpoint(packing3d)
     ref.set_friction(0.5)
