@@ -6,7 +6,8 @@ Each study writes under ``benchmarks/out/seeds/<study>/``: prepared samples, one
 per run (result files, checkpoints and contact-network ``snapshots/``; an interrupted study
 resumes, a finished run is read back), ``summary.json`` and figures (PNG).
 
-* 004: one dense sample (μ_prep = 0, 100 kPa) sheared along TC, AE, PSC and MSC to 30 %.
+* 004: one dense sample (μ_prep = 0, 100 kPa) sheared along TC, AE, PSC and MSC to 60 %
+  (at 30 % TC and PSC are still softening).
 * 002: loose (μ_prep = 1), medium (μ_prep = 0.1) and dense (μ_prep = 0) samples at
   100, 200, 400, 800 kPa, AC and AE to 60 % axial strain (spheres, not clumps); CSL fit
   e_c = Γ − λ (p/p_a)^ξ with ξ = 0.7 (the paper's value), M from q = M p.
@@ -97,11 +98,11 @@ SNAP_SMALL = (0, 0.001, 0.002, 0.004, 0.007, 0.01, 0.015, 0.02, 0.03, 0.05, 0.07
 def study_004(n, root):
     from constitutive import paths as P
     s = sample(root, f"dense_n{n}", n=n, dim=3, p0=100e3, mu_prep=0.0, mu=0.5, seed=4)
-    paths = dict(TC=P.triaxial_compression(100e3, 0.3), AE=P.axial_extension(100e3, 0.3),
-                 PSC=P.plane_strain(100e3, 0.3), MSC=P.constant_p(100e3, 0.3))
+    paths = dict(TC=P.triaxial_compression(100e3, 0.6), AE=P.axial_extension(100e3, 0.6),
+                 PSC=P.plane_strain(100e3, 0.6), MSC=P.constant_p(100e3, 0.6))
     res, out = {}, {}
     for k, pth in paths.items():
-        res[k] = go(root, k, s, pth, record_every=0.001, snapshots=SNAP_SMALL)
+        res[k] = go(root, k, s, pth, record_every=0.001, snapshots=SNAP_SMALL + (0.4, 0.5, 0.6))
         out[k] = macro(res[k])
         out[k]["Zs_max"] = float(np.max(res[k].Zs))
         out[k]["Z_min"] = float(np.min(res[k].Z))
