@@ -465,7 +465,7 @@ def study_micro(root_all):
             a1.plot(x[m], y[m], "o-", label=f"{k} (ε ≤ 1 %)")
             a2.plot(x, y, ".-", label=k)
         a1.set(xlabel="σ1/σ3", ylabel="strong-contact fabric ratio φ1/φ3", title="up to 1 % axial strain")
-        a2.set(xlabel="σ1/σ3", ylabel="strong φ1/φ3", title="whole test (to 30 %)")
+        a2.set(xlabel="σ1/σ3", ylabel="strong φ1/φ3", title="whole test (to 60 %)")
         for a in (a1, a2):
             a.grid(alpha=0.3); a.legend(fontsize=8)
         f.suptitle("seed 004 Fig. 7: strong fabric ratio against stress ratio (one dense sample)")
