@@ -324,6 +324,18 @@ def _write_dev_tangent(D, G, fac):
         D[i, i] += fac * G
 
 
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def _iso_tangent(D, kvol, G, fac):
+    """D = kvol 1⊗1 + fac 2G I_dev (engineering strain -> stress), all other entries 0."""
+    for i in range(6):
+        for j in range(6):
+            D[i, j] = 0.0
+    for i in range(3):
+        for j in range(3):
+            D[i, j] = kvol
+    _write_dev_tangent(D, G, fac)
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _trial_sec(sn, dx, G, alpha):
     """Trial deviator st = sn + G dx (dx = (2 de_dev, gamma)) for a given G, with
@@ -452,13 +464,7 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent, sec):
         sv_out[S_NIT] = 0.0
         sv_out[S_PLASTIC] = 0.0
         if want_tangent:
-            for i in range(6):
-                for j in range(6):
-                    D[i, j] = 0.0
-            for i in range(3):
-                for j in range(3):
-                    D[i, j] = Ktr
-            _write_dev_tangent(D, G, 1.0)
+            _iso_tangent(D, Ktr, G, 1.0)
             if sec is not None:
                 for i in range(6):
                     for j in range(3):
@@ -626,13 +632,7 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent, sec):
             Qq = Qw * Wq + Qp * Pq
             Qgt = Qw * Wg + Qp * Pg + Qg
             if iso:
-                for i in range(6):
-                    for j in range(6):
-                        D[i, j] = 0.0
-                for i in range(3):
-                    for j in range(3):
-                        D[i, j] = Pe
-                _write_dev_tangent(D, G, Qq)
+                _iso_tangent(D, Pe, G, Qq)
                 if sec is not None:
                     for i in range(6):
                         for j in range(3):
@@ -823,14 +823,7 @@ def _grads(model, flow, sig, px, props, fa, ga, gx):
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _elastic_D(p, a, G, pmin, De):
-    K = a * max(p, pmin)
-    for i in range(6):
-        for j in range(6):
-            De[i, j] = 0.0
-    for i in range(3):
-        for j in range(3):
-            De[i, j] = K
-    _write_dev_tangent(De, G, 1.0)
+    _iso_tangent(De, a * max(p, pmin), G, 1.0)
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
@@ -998,13 +991,7 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
         # d eps_v (column term 2 de_dev dG/d eps_v), else constant G
         _, Kt, Kb, dKb = ksec(pn, dev, a, pmin)
         Ge = cnu * Kb if cnu > 0.0 else G
-        for i in range(6):
-            for j in range(6):
-                D[i, j] = 0.0
-        for i in range(3):
-            for j in range(3):
-                D[i, j] = Kt
-        _write_dev_tangent(D, Ge, 1.0)
+        _iso_tangent(D, Kt, Ge, 1.0)
         if cnu > 0.0:
             dG = cnu * dKb
             d3 = dev / 3.0
