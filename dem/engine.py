@@ -101,6 +101,9 @@ class Simulation:
             raise TypeError("particles must be a dem.Particles")
         dim = particles.dim
         h = _validate_cell(cell, dim)
+        if dim == 2 and law.to_array()[0] > 0:
+            raise ValueError("HertzNormal is the sphere–sphere law; 2D disks (cylinders in "
+                             "line contact) need LinearNormal")
         if not (0 <= local_damping < 1):
             raise ValueError(f"local_damping must be in [0, 1), got {local_damping!r}")
         if not (0 < safety <= 1):

@@ -200,6 +200,13 @@ def test_bad_input_is_a_named_value_error(make, words):
         make()
 
 
+def test_hertz_is_refused_for_disks():
+    from dem import HertzNormal, MindlinTangential
+    disks = Particles.create(2, [[1e-3, 1e-3], [5e-3, 5e-3]], [1e-3, 1e-3])
+    with pytest.raises(ValueError, match="LinearNormal"):
+        Simulation(disks, box([0.01, 0.01], 2), ContactLaw(HertzNormal(), MindlinTangential()))
+
+
 def test_time_step_limit_message_states_range():
     sim_ok = Simulation(_ok_parts(), box([0.01] * 3))
     with pytest.raises(ValueError, match=r"dt must be in \(0, "):
