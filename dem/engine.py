@@ -31,6 +31,13 @@ from .neighbors import PCOLS, PR, PV, PM, PW, PI, spatial_order
 
 COMPONENTS = {"11": (0, 0), "22": (1, 1), "33": (2, 2), "12": (0, 1), "13": (0, 2), "23": (1, 2)}
 COMPONENTS_2D = ("11", "22", "12")
+# Stability limit as a fraction of the critical step min √(m/k): a particle in a dense
+# packing has several contacts, so its fastest modes are faster than one spring's. Measured
+# (tests/dem/test_engine.py::test_where_the_leapfrog_becomes_unstable and the sweep in the
+# engine notes): dense frictional packings, 2D and 3D, with and without rolling resistance
+# and damping, are stable up to 0.7 and reach the leapfrog's Nyquist limit between 0.75 and
+# 0.9 (the kinetic energy ½ m v_{n−½}·v_{n+½} turns negative).
+STABLE_FRACTION = 0.7
 # Verlet skin / mean radius: quasi-static packings rebuild rarely, so a thin skin (fewer
 # pairs per step) is fastest; see benchmarks/dem_throughput.py --skin
 DEFAULT_SKIN_FRACTION = 0.04
@@ -83,9 +90,9 @@ class Simulation:
     cell : (3, 3) array, columns are the cell vectors, m
     law : ContactLaw
     local_damping : Cundall local (non-viscous) damping coefficient in [0, 1)
-    dt : time step, s; default ``safety`` × ``critical_time_step``; above the critical
-        step it is refused
-    safety : fraction of the critical step used when ``dt`` is not given, in (0, 1]
+    dt : time step, s; default ``safety`` × ``critical_time_step``; above the stability
+        limit ``dt_stable`` = 0.7 × the critical step it is refused
+    safety : fraction of the critical step used when ``dt`` is not given, in (0, 0.7]
     skin : Verlet skin, m; default 0.04 × mean radius (fastest in benchmarks/dem_throughput.py)
     threads : Numba threads for the force loops (results do not depend on it)
     sort : reorder the particles by cell-list bin for cache locality (default); particle k
@@ -106,16 +113,17 @@ class Simulation:
                              "line contact) need LinearNormal")
         if not (0 <= local_damping < 1):
             raise ValueError(f"local_damping must be in [0, 1), got {local_damping!r}")
-        if not (0 < safety <= 1):
-            raise ValueError(f"safety must be in (0, 1], got {safety!r}")
+        if not (0 < safety <= STABLE_FRACTION):
+            raise ValueError(f"safety must be in (0, {STABLE_FRACTION}], got {safety!r}")
         self.dt_critical = critical_time_step(particles, law)
         if dt is None:
             dt = safety * self.dt_critical
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
-        if dt > self.dt_critical:
+        if dt > self.dt_stable:
             raise ValueError(f"dt = {dt:.4g} s is above the stability limit: dt must be in "
-                             f"(0, {self.dt_critical:.4g}] s for this packing and contact law")
+                             f"(0, {self.dt_stable:.4g}] s ({STABLE_FRACTION} × the critical "
+                             f"step {self.dt_critical:.4g} s) for this packing and contact law")
         rmean = float(particles.radius.mean())
         skin = DEFAULT_SKIN_FRACTION * rmean if skin is None else float(skin)
         if not (math.isfinite(skin) and skin > 0):
@@ -409,6 +417,11 @@ class Simulation:
     @property
     def n(self) -> int:
         return self.particles.n
+
+    @property
+    def dt_stable(self) -> float:
+        """Largest accepted time step, s: ``STABLE_FRACTION`` × ``dt_critical``."""
+        return STABLE_FRACTION * self.dt_critical
 
     @property
     def step(self) -> int:

@@ -136,6 +136,27 @@ def test_spatial_sort_keeps_the_input_mapping(tmp_path):
     np.testing.assert_array_equal(Simulation.load_checkpoint(tmp_path / "c.npz").order, sim.order)
 
 
+@pytest.mark.parametrize("fraction, stable", [(0.7, True), (0.9, False)])
+def test_where_the_leapfrog_becomes_unstable(packing3d, fraction, stable):
+    """A dense frictional packing is stable at the accepted limit (0.7 of min √(m/k)) and
+    not at 0.9: there its fastest modes sit at the Nyquist limit, which shows as a negative
+    kinetic energy ½ m v_{n−½}·v_{n+½} (velocities flipping sign every step)."""
+    sim = Simulation.load_checkpoint(packing3d)
+    sim.set_friction(0.5)
+    sim.dt = fraction * sim.dt_critical  # bypasses the check on purpose
+    sim.local_damping = 0.0
+    sim.control(strain_rate={"11": 1.0}, stress={"22": 100e3, "33": 100e3})
+    lowest = np.inf
+    for _ in range(20):
+        sim.run(500)
+        e = sim.energy()
+        lowest = min(lowest, e["kinetic_translational"] + e["kinetic_rotational"])
+    assert (lowest > 0) == stable, lowest
+    if fraction > engine.STABLE_FRACTION:
+        with pytest.raises(ValueError, match="stability limit"):
+            Simulation(sim.particles, sim.cell, sim.law, dt=fraction * sim.dt_critical)
+
+
 def test_checkpoint_resume_is_bit_identical(packing3d, tmp_path):
     ref = Simulation.load_checkpoint(packing3d)
     ref.set_friction(0.5)
@@ -210,7 +231,8 @@ def test_hertz_is_refused_for_disks():
 def test_time_step_limit_message_states_range():
     sim_ok = Simulation(_ok_parts(), box([0.01] * 3))
     with pytest.raises(ValueError, match=r"dt must be in \(0, "):
-        Simulation(_ok_parts(), box([0.01] * 3), dt=1.01 * sim_ok.dt_critical)
+        Simulation(_ok_parts(), box([0.01] * 3), dt=1.01 * sim_ok.dt_stable)
+    Simulation(_ok_parts(), box([0.01] * 3), dt=sim_ok.dt_stable)  # the limit itself is fine
     assert sim_ok.dt == pytest.approx(0.25 * sim_ok.dt_critical)
 
 
