@@ -49,6 +49,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .bodies import Particles
 from .layout import (BX, BV, BM, BQ, BL, BI, BW, M_B, M_K, BS_F, BS_T, BS_C)
 
 DEFAULT_RESOLUTION = 384
@@ -268,6 +269,14 @@ class ClumpShape:
         if not _connected(c, r):
             raise ValueError("clump members must overlap or touch: the members form more "
                              "than one connected piece")
+        if len(r) == 1:
+            # one member: the solid sphere (disk) itself, exact, and its member at the centre,
+            # so that ``Simulation`` can run it as a free sphere (``split_spherical``)
+            rr = float(r[0])
+            vol = 4.0 / 3.0 * math.pi * rr ** 3 if dim == 3 else math.pi * rr * rr
+            i0 = (0.4 if dim == 3 else 0.5) * rr * rr * vol
+            return cls(dim, np.zeros((1, 3)), r.copy(), vol, np.full(3, i0), np.eye(3),
+                       c[0].copy(), int(resolution))
         mom = np.zeros(10)
         _union_moments(c, r, dim, int(resolution), mom)
         vol = mom[0]
@@ -300,6 +309,11 @@ class ClumpShape:
     @property
     def k(self) -> int:
         return len(self.radius)
+
+    @property
+    def spherical(self) -> bool:
+        """One member at the centre of mass: the body is a sphere (disk)."""
+        return self.k == 1 and float(np.linalg.norm(self.offsets[0])) <= 1e-9 * float(self.radius[0])
 
     @property
     def extent(self) -> float:
@@ -464,6 +478,30 @@ class Clumps:
         return cls(dim, shapes, d["c_shape"].copy(), d["c_positions"].copy(),
                    d["c_orientations"].copy(), d["c_density"].copy(), d["c_vel"].copy(),
                    d["c_ang"].copy())
+
+
+def split_spherical(clumps: Clumps):
+    """Split off the bodies that are spheres (disks): a one-member clump whose member sits at
+    the centre of mass (``ClumpShape.spherical``) moves like a free sphere of the same radius
+    and density — the same contacts, mass 4/3 π ρ r³ and moment 2/5 m r² (2D: π ρ r², ½ m r²),
+    its orientation irrelevant — but as a clump costs two body loops per step on top of its
+    member (issue 12: 2.4× a sphere's step). ``Simulation`` runs such bodies as free spheres.
+
+    Returns (spheres, rest, sphere_index, rest_index): ``Particles`` at the members' world
+    centres with the bodies' velocities and spins (None if there are none), the other clumps
+    (None if none), and the indices in ``clumps`` of the bodies of each."""
+    sph = np.array([clumps.shapes[s].spherical for s in clumps.shape], bool)
+    si = np.flatnonzero(sph)
+    ri = np.flatnonzero(~sph)
+    spheres = None
+    if si.size:
+        body, _, rad, x = clumps.members()
+        first = np.searchsorted(body, si)           # one member each: its row in members()
+        spheres = Particles(clumps.dim, x[first].copy(), rad[first].copy(),
+                            clumps.density[si].copy(), clumps.velocities[si].copy(),
+                            clumps.angular_velocities[si].copy())
+    rest = clumps.take(ri) if ri.size else None
+    return spheres, rest, si, ri
 
 
 # ---------------------------------------------------------------- kernels

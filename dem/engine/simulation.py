@@ -27,7 +27,7 @@ from . import layout as K
 from . import step as _step
 from . import threads as _threads
 from .bodies import Particles
-from .clumps import Clumps, body_arrays, rotation_matrix
+from .clumps import Clumps, body_arrays, rotation_matrix, split_spherical
 from .cell import validate as _validate_cell, volume as _volume, log_strain, engineering_strain
 from .contact import ContactLaw
 from .layout import (LAW_ZETA_N, LAW_ZETA_T, G_ROWS, R_ROWS, PCOLS, PR, PV, PM, PW, PI,
@@ -122,7 +122,9 @@ class Simulation:
     ----------
     particles : Particles (free spheres; None or empty with ``clumps`` only)
     clumps : ``dem.engine.clumps.Clumps`` rigid multi-sphere bodies (their members follow the
-        free spheres in the engine's rows; members of one clump never interact)
+        free spheres in the engine's rows; members of one clump never interact). A clump of
+        one member at its centre is a sphere and runs as one: it is appended to the free
+        spheres (``clump_spheres`` lists which input clumps; ``sim.clumps`` holds the rest)
     cell : (3, 3) array, columns are the cell vectors, m
     law : ContactLaw
     local_damping : Cundall local (non-viscous) damping coefficient in [0, 1)
@@ -145,6 +147,20 @@ class Simulation:
         law = law or ContactLaw()
         if clumps is not None and not isinstance(clumps, Clumps):
             raise TypeError("clumps must be a dem.engine.clumps.Clumps")
+        #: input clumps run as free spheres (one member at the centre: ``split_spherical``);
+        #: input clump ``clump_spheres[j]`` is input sphere ``n_particles + j``
+        self.clump_spheres = np.zeros(0, np.int64)
+        clump_rows = None
+        if clumps is not None:
+            if particles is not None and not isinstance(particles, Particles):
+                raise TypeError("particles must be a dem.Particles")
+            if particles is not None and particles.dim != clumps.dim:
+                raise ValueError(f"clumps are {clumps.dim}D and particles {particles.dim}D")
+            spheres, clumps, self.clump_spheres, clump_rows = split_spherical(clumps)
+            if spheres is not None:
+                particles = spheres if particles is None else Particles(spheres.dim, *(
+                    np.concatenate([getattr(particles, f), getattr(spheres, f)]) for f in
+                    ("positions", "radius", "density", "velocities", "angular_velocities")))
         if particles is None:
             if clumps is None:
                 raise ValueError("give particles, clumps or both")
@@ -192,7 +208,7 @@ class Simulation:
             border = spatial_order(clumps.positions, h) if sort else np.arange(clumps.n)
             clumps = clumps.take(border)
             #: body k of this simulation is clump ``body_order[k]`` of the input
-            self.body_order = border
+            self.body_order = clump_rows[border]
         if sort:
             particles = Particles(dim, *(np.ascontiguousarray(getattr(particles, f)[order]) for f in
                                          ("positions", "radius", "density", "velocities",
@@ -643,7 +659,14 @@ class Simulation:
     def coordination(self) -> dict:
         """Z = 2C/N, mechanical Zm = (2C − N1)/(N − N0 − N1) (Thornton 2000), contacts C,
         rattlers N0 + N1, and the contacts sliding at the Coulomb limit in the last step
-        (the engine's count: trial shear force above μ f_n)."""
+        (the engine's count: trial shear force above μ f_n).
+
+        These count the engine's spheres: with clumps, N is the member spheres and C the
+        member–member contacts. The body-level counts — what seed 002 (and any DEM paper
+        on clumps) calls the coordination number — are ``Z_bodies`` = 2 C_b / N_b,
+        ``Zm_bodies``, ``body_contacts`` C_b (all member contacts of one pair of bodies are
+        one contact) and ``body_rattlers``, N_b = ``n_bodies`` (free spheres + clumps). For
+        a packing of spheres only they equal Z, Zm, contacts and rattlers."""
         from ..micro.forces import contact_counts, mechanical_coordination_number
         net = self.contacts()
         deg = contact_counts(net.i, net.j, self.n)
@@ -653,13 +676,20 @@ class Simulation:
                "Zm": zm if math.isfinite(zm) else 0.0,   # a gas: no load-bearing particles
                "contacts": c, "rattlers": int(np.sum(deg <= 1)),
                "sliding": int(self.state.acc[K.A_SLIP])}
-        if self.clumps is not None:
-            # seed 002 counts contacts between bodies: several member contacts of one pair
-            # of clumps are one contact (Z above counts member spheres)
-            g = self.state.grp
-            pairs = {(min(a, b), max(a, b)) for a, b in zip(g[net.i], g[net.j])}
-            out["Z_bodies"] = 2 * len(pairs) / self.n_bodies
-            out["body_contacts"] = len(pairs)
+        if self.clumps is None:
+            out.update(Z_bodies=out["Z"], Zm_bodies=out["Zm"], body_contacts=c,
+                       body_rattlers=out["rattlers"])
+            return out
+        # body index of each engine row (grp is the body's first row: non-decreasing)
+        _, body = np.unique(self.state.grp, return_inverse=True)
+        nb = self.n_bodies
+        bi, bj = body[net.i], body[net.j]
+        key = np.unique(np.minimum(bi, bj) * nb + np.maximum(bi, bj))
+        bi, bj = key // nb, key % nb
+        zb = mechanical_coordination_number(bi, bj, nb, method="thornton")
+        out.update(Z_bodies=2 * len(key) / nb, Zm_bodies=zb if math.isfinite(zb) else 0.0,
+                   body_contacts=len(key),
+                   body_rattlers=int(np.sum(contact_counts(bi, bj, nb) <= 1)))
         return out
 
     @property
@@ -725,6 +755,8 @@ class Simulation:
         extra = {}
         if self.clumps is not None:
             extra = dict(self.clumps.to_arrays(), c_order=self.body_order)
+        if len(self.clump_spheres):
+            extra["c_spheres"] = self.clump_spheres
         np.savez(tmp, meta=json.dumps(meta), p_positions=p.positions, p_radius=p.radius,
                  p_density=p.density, p_vel=p.velocities, p_ang=p.angular_velocities,
                  p_order=self.order, **extra, **self.state.as_dict())
@@ -744,6 +776,8 @@ class Simulation:
             order = d["p_order"].copy() if "p_order" in d.files else np.arange(len(d["p_radius"]))
             clumps = Clumps.from_arrays(d) if "c_shape" in d.files else None
             body_order = d["c_order"].copy() if clumps is not None else None
+            clump_spheres = (d["c_spheres"].copy() if "c_spheres" in d.files
+                             else np.zeros(0, np.int64))
         if law is None:
             law = ContactLaw.from_dict(meta["law"])
         elif law.to_dict() != meta["law"]:
@@ -754,6 +788,7 @@ class Simulation:
         sim.clumps = clumps
         if clumps is not None:
             sim.body_order = body_order
+        sim.clump_spheres = clump_spheres
         sim.dim = meta["dim"]
         sim.law = law
         sim.dt = meta["dt"]

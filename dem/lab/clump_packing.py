@@ -66,12 +66,11 @@ def compact_clumps(sim: Simulation, p0: float, *, approach_fraction: float | Non
     volume-equivalent diameter) up to ``approach_fraction`` (default
     ``samples.APPROACH_FRACTION`` less 0.05: clumps jam looser than spheres), then
     ``samples.compact`` settles it at the servo's own rate. Returns the steps used."""
-    if sim.clumps is None:
+    if sim.clumps is None and not len(sim.clump_spheres):
         raise ValueError("compact_clumps needs a Simulation with clumps")
     if not (math.isfinite(p0) and p0 > 0):
         raise ValueError(f"p0 must be a finite pressure > 0 Pa, got {p0!r}")
     s0 = sim.step
-    c = sim.clumps
     phi1 = (_samples.APPROACH_FRACTION[sim.dim] - 0.05 if approach_fraction is None
             else approach_fraction)
     if not (0 < phi1 < 1):

@@ -301,8 +301,115 @@ def test_touching_members_are_accepted_and_bad_states_refused():
 def test_body_coordination_counts_clump_pairs_once(clump_packing):
     sim = Simulation.load_checkpoint(clump_packing)
     c = sim.coordination()
-    assert 0 < c["body_contacts"] <= c["contacts"]
-    assert c["Z_bodies"] == 2 * c["body_contacts"] / sim.n_bodies
+    assert 0 < c["body_contacts"] < c["contacts"]
+    assert c["Z_bodies"] == 2 * c["body_contacts"] / sim.n_bodies < c["Z"] * sim.n / sim.n_bodies
+    # against a direct count: the distinct pairs of clumps that touch, and their degrees
+    net = sim.contacts()
+    body = np.searchsorted(sim.state.boff, np.arange(sim.n) - sim.particles.n, side="right") - 1
+    pairs = {(min(a, b), max(a, b)) for a, b in zip(body[net.i], body[net.j])}
+    assert c["body_contacts"] == len(pairs)
+    deg = np.zeros(sim.n_bodies, int)
+    for a, b in pairs:
+        deg[a] += 1
+        deg[b] += 1
+    assert c["body_rattlers"] == int(np.sum(deg <= 1))
+    n1 = int(np.sum(deg == 1))
+    assert c["Zm_bodies"] == pytest.approx((2 * len(pairs) - n1) / (sim.n_bodies - c["body_rattlers"]))
     assert sim.n_bodies == sim.clumps.n and sim.n == sim.clumps.n_members
     ks = sim.kinetic_stress()
     assert np.all(np.isfinite(ks)) and np.allclose(ks, ks.T)
+
+
+# ---------------------------------------------------------------- one-member clumps
+def _one_member_gas(n=60, seed=3):
+    """A gas of one-member clumps (two radii) with random velocities and spins, and the
+    same bodies as free spheres."""
+    from dem.engine.bodies import Particles
+    shapes = [ClumpShape.from_members([[0, 0, 0]], [r]) for r in (0.85e-3, 1.15e-3)]
+    cl, cell = random_clumps(n, shapes, seed=seed, packing_fraction=0.35)
+    rng = np.random.default_rng(seed)
+    cl = Clumps.create(cl.shapes, cl.shape, cl.positions, cl.orientations, 2650.0,
+                       rng.normal(size=(n, 3)) * 0.05, rng.normal(size=(n, 3)) * 50)
+    r = np.array([cl.shapes[s].radius[0] for s in cl.shape])
+    return cl, cell, Particles.create(3, cl.positions, r, 2650.0, cl.velocities,
+                                      cl.angular_velocities)
+
+
+def test_one_member_shape_is_the_exact_sphere():
+    s = ClumpShape.from_members([[1e-3, 2e-3, 3e-3]], [0.5e-3])
+    v = 4 / 3 * math.pi * 0.5e-3 ** 3
+    assert s.spherical and s.volume == v and np.all(s.offsets == 0)
+    np.testing.assert_allclose(s.inertia, 0.4 * 0.5e-3 ** 2 * v, rtol=1e-15)
+    d = ClumpShape.from_members([[1e-3, 2e-3]], [0.5e-3], dim=2)
+    assert d.spherical and abs(d.volume / (math.pi * 0.5e-3 ** 2) - 1) < 1e-15
+    assert abs(d.inertia[2] / (0.5 * 0.5e-3 ** 2 * d.volume) - 1) < 1e-15
+    assert not spheroid_clump(1.6, 2).spherical
+
+
+def test_one_member_clumps_run_as_the_same_spheres_bit_identically(tmp_path):
+    # mixed with dimers: the one-member bodies become free spheres, the dimers stay clumps,
+    # and the run is the run of those spheres plus those dimers, bit for bit (the same rows
+    # in the same order, so the same floating-point operations)
+    cl1, cell, spheres = _one_member_gas()
+    dimer = spheroid_clump(1.6, 2, radius=0.6e-3)
+    nd = 8
+    pos = np.vstack([cl1.positions, np.random.default_rng(1).uniform(0, cell[0, 0], (nd, 3))])
+    shape = np.concatenate([cl1.shape, np.full(nd, 2)])
+    q = np.vstack([cl1.orientations, np.tile([1.0, 0, 0, 0], (nd, 1))])
+    mixed = Clumps.create(list(cl1.shapes) + [dimer], shape, pos, q, 2650.0,
+                          np.vstack([cl1.velocities, np.zeros((nd, 3))]),
+                          np.vstack([cl1.angular_velocities, np.zeros((nd, 3))]))
+    a = clump_simulation(mixed, cell, mu=0.3)
+    dimers = Clumps.create([dimer], 0, pos[-nd:], q[-nd:])
+    b = clump_simulation(dimers, cell, mu=0.3)
+    b = Simulation(spheres, cell, b.law, clumps=dimers, local_damping=0.2, servo=b.servo)
+    assert a.particles.n == cl1.n and a.clumps.n == nd and a.n_bodies == cl1.n + nd
+    np.testing.assert_array_equal(a.clump_spheres, np.arange(cl1.n))
+    np.testing.assert_array_equal(np.sort(a.body_order), cl1.n + np.arange(nd))
+    assert a.dt == b.dt
+    for s in (a, b):
+        s.control(strain_rate={"11": 50.0, "22": 50.0, "33": 50.0})
+        s.run(1500)
+    a.save_checkpoint(tmp_path / "a.npz")
+    for s in (a, b):
+        s.run(1500)
+    for name in ("pdat", "bdat", "acc"):
+        np.testing.assert_array_equal(getattr(a.state, name), getattr(b.state, name))
+    c = Simulation.load_checkpoint(tmp_path / "a.npz")
+    np.testing.assert_array_equal(c.clump_spheres, a.clump_spheres)
+    np.testing.assert_array_equal(c.body_order, a.body_order)
+    c.run(1500)
+    np.testing.assert_array_equal(c.state.pdat, a.state.pdat)
+    assert a.coordination()["contacts"] > 0
+    assert a.coordination() == b.coordination()
+
+
+def test_one_member_clump_in_the_body_loops_moves_as_a_sphere(monkeypatch):
+    # the conversion changes cost, not physics: forced through the clump kernel (no split),
+    # one-member clumps follow the spheres to round-off while the gas stays dilute (here
+    # 1e-13 of a radius after 1500 steps; the difference then grows as any round-off in a
+    # packing does). Without local damping: Cundall damping acts per principal component
+    # of a clump but per world component of a sphere, so damped spins differ by design.
+    import dem.engine.simulation as simulation
+    cl, cell, spheres = _one_member_gas()
+    monkeypatch.setattr(simulation, "split_spherical",
+                        lambda c: (None, c, np.zeros(0, np.int64), np.arange(c.n)))
+    a = clump_simulation(cl, cell, mu=0.3, local_damping=0.0, dt=1e-6)
+    monkeypatch.undo()
+    assert a.clumps.n == cl.n and not len(a.clump_spheres)
+    b = Simulation(spheres, cell, a.law, local_damping=0.0, dt=1e-6, servo=a.servo)
+    np.testing.assert_array_equal(a.body_order, b.order)
+    for s in (a, b):
+        s.control(strain_rate={"11": 50.0, "22": 50.0, "33": 50.0})
+    touched = 0
+    for _ in range(6):
+        for s in (a, b):
+            s.run(250)
+        touched = max(touched, b.coordination()["contacts"])
+    assert touched > 0
+    cb = b.coordination()      # spheres only: the body counts are the sphere counts
+    assert (cb["Z_bodies"], cb["Zm_bodies"], cb["body_contacts"], cb["body_rattlers"]) == (
+        cb["Z"], cb["Zm"], cb["contacts"], cb["rattlers"])
+    assert np.abs(a.positions - b.positions).max() < 1e-9 * 0.85e-3
+    assert np.abs(a.angular_velocities - b.angular_velocities).max() < 1e-9 * 50
+    assert np.abs(a.velocities - b.velocities).max() < 1e-9 * np.abs(b.velocities).max()
