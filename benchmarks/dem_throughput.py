@@ -13,10 +13,13 @@ overlaps are as small as in 3D) and dt = 0.25 × the critical step.
 rigid K-member clumps instead of spheres (``dem.engine.clumps``): round(N/K) bodies, each
 K members on the axis of a prolate spheroid of aspect 1.6 (seed 003's middle ratio) with
 minor semi-axis 0.85 or 1.15 mm (half and half by number), random orientations, the same
-law and loading, dt = 0.25 × the clumps' critical step. It reports
+law and loading, dt = 0.25 × the clumps' critical step. ``--clumps 1`` gives one-member
+clumps, which ``Simulation`` runs as free spheres (``bodies_run_as_spheres``): bidisperse
+spheres of radii 0.85 and 1.15 mm. It reports
 ``member_steps_per_s`` (member spheres × steps per second) and
 ``sphere_over_member`` = particle_steps_per_s / member_steps_per_s (issue 12's target:
-≤ 1.5).
+≤ 1.5; ``sphere_over_member_cpu`` the same on CPU time, the figure to read on a loaded
+machine).
 
 Prints one JSON line. Compilation (or loading from the Numba cache) is excluded from the
 timed window and reported as ``compile_s``. The compacted packing is cached under
@@ -120,7 +123,8 @@ def main(argv=None):
         "threading": sim.threading(),
     }
     if args.clumps:
-        out.update(_clump_scene(args, cache, out["particle_steps_per_s"]))
+        out.update(_clump_scene(args, cache, out["particle_steps_per_s"],
+                                out["particle_steps_per_cpu_s"]))
     if args.json:
         print(json.dumps(out))
     else:
@@ -128,7 +132,7 @@ def main(argv=None):
             print(f"{k:>22}: {v}")
 
 
-def _clump_scene(args, cache, sphere_rate):
+def _clump_scene(args, cache, sphere_rate, sphere_cpu_rate):
     from dem import Simulation, ServoSettings
     from dem.engine import layout as L
     from dem.lab.shapes import spheroid_clump
@@ -169,9 +173,11 @@ def _clump_scene(args, cache, sphere_rate):
         cpu = min(cpu, time.process_time() - c)
     nm = sim.n
     rate = nm * args.steps / best
-    return {"clumps": k, "bodies": sim.state.bdat.shape[0], "members": nm,
+    return {"clumps": k, "bodies": sim.n_bodies, "members": nm,
+            "bodies_run_as_spheres": int(len(sim.clump_spheres)),
             "member_steps_per_s": rate, "member_steps_per_cpu_s": nm * args.steps / cpu,
             "sphere_over_member": round(sphere_rate / rate, 3),
+            "sphere_over_member_cpu": round(sphere_cpu_rate * cpu / (nm * args.steps), 3),
             "clump_wall_s": round(best, 4), "clump_dt": sim.dt,
             "clump_packing_fraction": round(1.0 - sim.porosity, 4),
             "clump_pairs_per_member": round(float(sim.state.acc[L.A_NPAIRS]) / nm, 3),
