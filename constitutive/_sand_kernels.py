@@ -28,9 +28,12 @@ from ._kernels import (_FM, OK, NO_CONVERGENCE, BAD_INPUT, MAX_SUBSTEPS, LIQUEFI
 # ---------------------------------------------------------------- layouts
 (Q_G0, Q_NU, Q_M, Q_C, Q_LAMC, Q_EC0, Q_XI, Q_MCONE, Q_H0, Q_CH, Q_NB, Q_A0, Q_ND,
  Q_ZMAX, Q_CZ, Q_PA, Q_PMIN, Q_KF, Q_CF, Q_STOL, Q_FTOL, Q_MAXSTEPS, Q_UTOL,
- Q_TANG) = range(24)
-NQ = 24
+ Q_TANG, Q_INTEG, Q_CPIT, Q_CPSPLIT, Q_CPTOL, Q_CPMID, Q_CPETOL) = range(30)
+NQ = 30
+SPLIT = -1           # internal status of _cp_step: the increment is too large, subdivide
 TANGENT_CONTINUUM, TANGENT_ALGORITHMIC = 0, 1     # values of props[Q_TANG]
+INTEG_EXPLICIT, INTEG_CUTTING_PLANE = 0, 1        # values of props[Q_INTEG]
+NW = 29                                           # length of the work vector of _plastic
 
 T_E = 0
 T_ALPHA = 1          # 1..6 back-stress ratio alpha (deviatoric)
@@ -125,7 +128,7 @@ def _plastic(y, ain, pr, w):
     strain increment, written into the work vector w:
     w[0:6] n, w[6:12] R' (deviatoric flow), w[12:18] alpha_b - alpha, w[18] D, w[19] N,
     w[20] K_p, w[21] h, w[22] G, w[23] K, w[24] psi, w[25] (alpha - alpha_in):n,
-    w[26] R':n, w[27] the stiffness of the cone direction (see the end).
+    w[26] R':n, w[27] the stiffness of the cone direction (see the end), w[28] ||r - alpha||.
     Dafalias & Manzari (2004): n = (r - alpha)/||r - alpha||, cos 3theta = sqrt6 tr n^3,
     g = 2c/((1 + c) - (1 - c) cos 3theta); alpha^b,d = sqrt(2/3)(g M exp(-+n_b,d psi) - m) n
     (eq. 19); K_p = 2/3 p h (alpha^b - alpha):n with h = b0/((alpha - alpha_in):n),
@@ -146,18 +149,30 @@ def _plastic(y, ain, pr, w):
     inr = 1.0 / nr
     for i in range(6):
         w[i] *= inr
+    w[28] = nr
     e = y[Y_E]
-    G, K = moduli(p, e, pr)
+    pa = pr[Q_PA]
+    # one logarithm for both powers of p/p_a (the elastic 1/2 and the CSL's xi)
+    lp = math.log(max(p, pr[Q_PMIN]) / pa)
+    sp = math.sqrt(max(p, pr[Q_PMIN]) / pa)
+    G = pr[Q_G0] * pa * (2.97 - e) ** 2 / (1.0 + e) * sp
+    nu = pr[Q_NU]
+    K = 2.0 * (1.0 + nu) / (3.0 * (1.0 - 2.0 * nu)) * G
     c = pr[Q_C]
     M = pr[Q_M]
     m = pr[Q_MCONE]
-    tn3 = 0.0
-    for k in range(6):
-        tn3 += (1.0 if k < 3 else 2.0) * _sq(w, k) * w[k]
+    n0, n1, n2, n3, n4, n5 = w[0], w[1], w[2], w[3], w[4], w[5]
+    # n.n (Voigt) and tr n^3
+    q0 = n0 * n0 + n3 * n3 + n4 * n4
+    q1 = n3 * n3 + n1 * n1 + n5 * n5
+    q2 = n4 * n4 + n5 * n5 + n2 * n2
+    q3 = n0 * n3 + n3 * n1 + n4 * n5
+    q4 = n0 * n4 + n3 * n5 + n4 * n2
+    q5 = n3 * n4 + n1 * n5 + n5 * n2
+    tn3 = q0 * n0 + q1 * n1 + q2 * n2 + 2.0 * (q3 * n3 + q4 * n4 + q5 * n5)
     c3 = min(max(SQ6 * tn3, -1.0), 1.0)
     g = 2.0 * c / ((1.0 + c) - (1.0 - c) * c3)
-    pa = pr[Q_PA]
-    psi = e - (pr[Q_EC0] - pr[Q_LAMC] * (max(p, pr[Q_PMIN]) / pa) ** pr[Q_XI])
+    psi = e - (pr[Q_EC0] - pr[Q_LAMC] * math.exp(pr[Q_XI] * lp))
     ab = SQ23 * (g * M * math.exp(-pr[Q_NB] * psi) - m)
     ad = SQ23 * (g * M * math.exp(pr[Q_ND] * psi) - m)
     an = _dd(y, Y_AL, w, 0)
@@ -166,7 +181,7 @@ def _plastic(y, ain, pr, w):
     for i in range(6):
         ain_n += (1.0 if i < 3 else 2.0) * ain[i] * w[i]
     a_ain = an - ain_n
-    b0 = pr[Q_G0] * pr[Q_H0] * (1.0 - pr[Q_CH] * e) / math.sqrt(max(p, pr[Q_PMIN]) / pa)
+    b0 = pr[Q_G0] * pr[Q_H0] * (1.0 - pr[Q_CH] * e) / sp
     # at a load reversal (alpha - alpha_in):n -> 0+ and h -> infinity: the response is
     # elastic at first (the paper's intent); the floor only keeps h finite
     h = b0 / max(a_ain, 1e-12)
@@ -178,9 +193,16 @@ def _plastic(y, ain, pr, w):
     C = C3C * ic * g
     kF = pr[Q_KF]
     Fn = _dd(y, Y_F, w, 0) if kF != 0.0 else 0.0
+    t3 = 1.0 / 3.0
+    w[6] = B * n0 - C * (q0 - t3)
+    w[7] = B * n1 - C * (q1 - t3)
+    w[8] = B * n2 - C * (q2 - t3)
+    w[9] = B * n3 - C * q3
+    w[10] = B * n4 - C * q4
+    w[11] = B * n5 - C * q5
     for i in range(6):
-        w[6 + i] = (B * w[i] - C * (_sq(w, i) - (1.0 / 3.0 if i < 3 else 0.0))
-                    + kF * (y[Y_F + i] - Fn * w[i]))
+        if kF != 0.0:
+            w[6 + i] += kF * (y[Y_F + i] - Fn * w[i])
         w[12 + i] = ab * w[i] - y[Y_AL + i]
     w[18] = D
     w[19] = an + SQ23 * m
@@ -349,14 +371,11 @@ def _pack(sig, sv, y, ain):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
-def _tangent(y, ain, pr, w, D, plastic):
-    """Continuum tangent at y: E, or E - (E:R)(df/dsigma:E)/(K_p + df/dsigma:E:R)."""
-    p = (y[0] + y[1] + y[2]) / 3.0
-    G, K = moduli(p, y[Y_E], pr)
-    _iso_tangent(D, K, G, 1.0)
-    if not plastic or not _plastic(y, ain, pr, w):
-        return
+def _tangent_w(w, D):
+    """D <- E - (E:R)(df/dsigma:E)/(K_p + df/dsigma:E:R) with everything from the work
+    vector w of :func:`_plastic` (E of w's G, K); E alone if the denominator is <= 0."""
     G, K = w[22], w[23]
+    _iso_tangent(D, K, G, 1.0)
     den = w[20] + 2.0 * G * w[26] - K * w[18] * w[19]
     if not den > 0.0:
         return
@@ -370,11 +389,22 @@ def _tangent(y, ain, pr, w, D, plastic):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
+def _tangent(y, ain, pr, w, D, plastic):
+    """Continuum tangent at y: E, or E - (E:R)(df/dsigma:E)/(K_p + df/dsigma:E:R)."""
+    if plastic and _plastic(y, ain, pr, w):
+        _tangent_w(w, D)
+        return
+    p = (y[0] + y[1] + y[2]) / 3.0
+    G, K = moduli(p, y[Y_E], pr)
+    _iso_tangent(D, K, G, 1.0)
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def sand_update(sig, sv, de, pr, sig_out, sv_out, D):
     """One strain increment ``de`` (soil convention) of the Dafalias-Manzari model from
     (sig, sv); writes sig_out, sv_out and the tangent D (continuum, or algorithmic when
     pr[Q_TANG] = 1); returns a status code. A failed point keeps its input state."""
-    st = _integrate(sig, sv, de, pr, sig_out, sv_out, D)
+    st = _integrate_any(sig, sv, de, pr, sig_out, sv_out, D)
     if st != OK or pr[Q_TANG] != TANGENT_ALGORITHMIC:
         return st
     # forward differences of the whole update; the step is relative to the increment so
@@ -390,11 +420,11 @@ def sand_update(sig, sv, de, pr, sig_out, sv_out, D):
     Dj = np.empty((6, 6))
     for j in range(6):
         d2[j] = de[j] + h
-        sj = _integrate(sig, sv, d2, pr, s2, v2, Dj)
+        sj = _integrate_any(sig, sv, d2, pr, s2, v2, Dj)
         if sj != OK:
             # the forward point fails (e.g. reaches p_min): the backward difference
             d2[j] = de[j] - h
-            sj = _integrate(sig, sv, d2, pr, s2, v2, Dj)
+            sj = _integrate_any(sig, sv, d2, pr, s2, v2, Dj)
             if sj != OK:
                 return sj
             for i in range(6):
@@ -424,8 +454,8 @@ def _integrate(sig, sv, de, pr, sig_out, sv_out, D):
     y = np.empty(NY)
     ain = np.empty(6)
     _pack(sig, sv, y, ain)
-    w = np.empty(28)
-    w2 = np.empty(28)
+    w = np.empty(NW)
+    w2 = np.empty(NW)
     d1 = np.empty(NY)
     d2 = np.empty(NY)
     y2 = np.empty(NY)
@@ -594,9 +624,246 @@ def _integrate(sig, sv, de, pr, sig_out, sv_out, D):
     return OK
 
 
+# ---------------------------------------------------------------- cutting plane
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0):
+    """One cutting-plane return (Ortiz & Simo 1986) over the strain increment ``de`` on
+    the packed state y (in place; garbage on failure). Elastic predictor with the moduli
+    at the mid-increment state (p from the start moduli, e the mean of start and end);
+    then, while |f| > tol, the consistency condition linearised at the current state,
+    f + df/dsigma:d sigma + df/dalpha:d alpha = 0 with d sigma = -dl E:R and
+    d alpha = dl 2/3 h (alpha^b - alpha) (the rates of :func:`_plastic_rate` with zero
+    strain), gives dl = p f/(K_p + 2G R':n - K D N) -- the denominator of the loading
+    index, no Jacobian; each correction moves sigma, alpha, z, F and eps^p with the flow
+    quantities of the current state. A load reversal is detected at the elastic trial
+    state ((alpha_n - alpha_in):n_trial < 0 -> alpha_in = alpha_n, as the explicit
+    scheme does at the start of a plastic substep). The return is rejected when the end
+    normal turns against the trial one (n:n_trial <= 0), the check OpenSees'
+    ManzariDafalias applies to its backward-Euler return.
+    Returns (status, corrections, plastic); w holds :func:`_plastic` of the end state
+    when plastic."""
+    pmin = pr[Q_PMIN]
+    p0 = (y[0] + y[1] + y[2]) / 3.0
+    e0 = y[Y_E]
+    dev = de[0] + de[1] + de[2]
+    e1 = (1.0 + e0) * math.exp(-dev) - 1.0
+    G, K = moduli(p0, e0, pr)
+    G, K = moduli(p0 + 0.5 * K * dev, 0.5 * (e0 + e1), pr)
+    d3 = dev / 3.0
+    for i in range(3):
+        y[i] += K * dev + 2.0 * G * (de[i] - d3)
+    for i in range(3, 6):
+        y[i] += G * de[i]
+    y[Y_E] = e1
+    p = (y[0] + y[1] + y[2]) / 3.0
+    if not p > pmin:
+        return LIQUEFIED, 0, False
+    if fcone(y, pr) <= pr[Q_FTOL]:
+        return OK, 0, False
+    if not _plastic(y, ain, pr, w):
+        return NO_CONVERGENCE, 0, False
+    if w[25] < 0.0:
+        for i in range(6):
+            ain[i] = y[Y_AL + i]
+        _plastic(y, ain, pr, w)
+    for i in range(6):
+        ntr[i] = w[i]
+    tol = pr[Q_CPTOL]
+    rc = SQ23 * pr[Q_MCONE]
+    maxit = int(pr[Q_CPIT])
+    f = w[28] - rc
+    den = w[20] + 2.0 * w[22] * w[26] - w[23] * w[18] * w[19]
+    if pr[Q_CPMID] != 0.0 and f > tol and den > 0.0:
+        # midpoint predictor: the first return uses the flow quantities at the state
+        # half-way along the trial one (second order where the plain first correction,
+        # all of it with the trial state's hardening, is first order); its multiplier
+        # from the consistency condition linearised at the trial state with the
+        # midpoint's rates
+        _plastic_rate(y, w, zero, 0.5 * p * f / den, pr, dy)
+        for i in range(NY):
+            ym[i] = y[i] + dy[i]
+        for i in range(6):
+            s0[i] = 2.0 * dy[i]
+        if (ym[0] + ym[1] + ym[2]) > 3.0 * pmin and _plastic(ym, ain, pr, wm):
+            ab_n = 0.0
+            rn = 0.0
+            for i in range(6):
+                c2 = 1.0 if i < 3 else 2.0
+                ab_n += c2 * wm[12 + i] * ntr[i]
+                rn += c2 * wm[6 + i] * ntr[i]
+            den1 = (2.0 * wm[22] * rn - w[19] * wm[23] * wm[18]
+                    + p * 2.0 / 3.0 * wm[21] * ab_n)
+            if den1 > 0.0:
+                # the multiplier that puts y_trial + dl r_m exactly on the cone: Newton
+                # on the scalar F(dl) = ||s - p alpha|| - sqrt(2/3) m p along that line
+                # (s - p alpha is quadratic in dl; a few dot products per iteration)
+                _plastic_rate(ym, wm, zero, 1.0, pr, dy)
+                dl1 = p * f / den1
+                dl = dl1
+                dp = (dy[0] + dy[1] + dy[2]) / 3.0
+                done = False
+                for k in range(8):
+                    pc = p + dl * dp
+                    xx = 0.0
+                    xd = 0.0
+                    for i in range(6):
+                        c2 = 1.0 if i < 3 else 2.0
+                        ai = y[Y_AL + i] + dl * dy[Y_AL + i]
+                        xi = y[i] + dl * dy[i] - pc * ai
+                        di = dy[i] - dp * ai - pc * dy[Y_AL + i]
+                        if i < 3:
+                            xi -= pc
+                            di -= dp
+                        xx += c2 * xi * xi
+                        xd += c2 * xi * di
+                    nx = math.sqrt(xx)
+                    F = nx - rc * pc
+                    if abs(F) <= 1e-2 * tol * pc:
+                        done = True
+                        break
+                    dF = xd / nx - rc * dp
+                    if not dF < 0.0:
+                        break
+                    dl -= F / dF
+                if not (done and dl > 0.0):
+                    # the line misses the cone (n turns during the return): the linear
+                    # estimate, and the cutting-plane corrections below finish the return
+                    dl = dl1
+                # local error estimate of the first-order return (trial-state rates)
+                # against this one, relative to the trial stress: too large -> split
+                es = 0.0
+                ns = 0.0
+                for i in range(6):
+                    c2 = 1.0 if i < 3 else 2.0
+                    es += c2 * (s0[i] - dl * dy[i]) ** 2
+                    ns += c2 * y[i] * y[i]
+                if es > pr[Q_CPETOL] ** 2 * ns:
+                    return SPLIT, 0, True
+                for i in range(NY):
+                    y[i] += dl * dy[i]
+                y[Y_E] = e1
+                p = (y[0] + y[1] + y[2]) / 3.0
+                if not p > pmin:
+                    return LIQUEFIED, 1, True
+                if not _plastic(y, ain, pr, w):
+                    return NO_CONVERGENCE, 1, True
+    for it in range(maxit + 1):
+        f = w[28] - rc
+        if abs(f) <= tol:
+            if _dd(w, 0, ntr, 0) <= 0.0:
+                return NO_CONVERGENCE, it, True
+            return OK, it, True
+        if it == maxit:
+            break
+        den = w[20] + 2.0 * w[22] * w[26] - w[23] * w[18] * w[19]
+        if not den > 0.0:
+            return NO_CONVERGENCE, it, True
+        _plastic_rate(y, w, zero, p * f / den, pr, dy)
+        for i in range(NY):
+            y[i] += dy[i]
+        p = (y[0] + y[1] + y[2]) / 3.0
+        if not p > pmin:
+            return LIQUEFIED, it, True
+        if not _plastic(y, ain, pr, w):
+            return NO_CONVERGENCE, it, True
+    return NO_CONVERGENCE, maxit, True
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, y, ain, w, dy, zero, ntr, dd, ym, wm,
+                  s0):
+    """The cutting-plane update of one point: the whole increment in one return, and
+    where that fails (no convergence in props[Q_CPIT] corrections, the end normal turned,
+    p at p_min) the increment in 2, 4, ... 2^props[Q_CPSPLIT] equal parts, as the
+    Cam-clay implicit update does; statev ``iterations`` = the corrections of all parts.
+    Status NO_CONVERGENCE (or LIQUEFIED when the last failure had p at p_min) if even the
+    finest subdivision fails; a failed point keeps its input state. The tangent is the
+    continuum one at the end state (w of the converged return: no extra evaluation)."""
+    for i in range(6):
+        sig_out[i] = sig[i]
+    for i in range(sv.shape[0]):
+        sv_out[i] = sv[i]
+    if not (_finite(sig) and _finite(sv) and _finite(de)):
+        return BAD_INPUT
+    if (sig[0] + sig[1] + sig[2]) / 3.0 <= pr[Q_PMIN]:
+        return LIQUEFIED
+    _pack(sig, sv, y, ain)
+    st, nit, plastic = _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0)
+    if st != OK:
+        ok = False
+        for level in range(1, int(pr[Q_CPSPLIT]) + 1):
+            nsub = 2 ** level
+            for i in range(6):
+                dd[i] = de[i] / nsub
+            _pack(sig, sv, y, ain)
+            ok = True
+            nit = 0
+            for k in range(nsub):
+                st, nk, plastic = _cp_step(y, ain, dd, pr, w, dy, zero, ntr, ym, wm, s0)
+                nit += nk
+                if st != OK:
+                    ok = False
+                    break
+            if ok:
+                break
+        if not ok:
+            return NO_CONVERGENCE if st == SPLIT else st
+    if not _finite(y):
+        return NO_CONVERGENCE
+    for i in range(6):
+        sig_out[i] = y[Y_SIG + i]
+        sv_out[T_ALPHA + i] = y[Y_AL + i]
+        sv_out[T_Z + i] = y[Y_Z + i]
+        sv_out[T_F + i] = y[Y_F + i]
+        sv_out[T_EPS_P + i] = y[Y_EP + i]
+        sv_out[T_AIN + i] = ain[i]
+    sv_out[T_E] = (1.0 + sv[T_E]) * math.exp(-(de[0] + de[1] + de[2])) - 1.0
+    sv_out[T_EVP] = y[Y_EP] + y[Y_EP + 1] + y[Y_EP + 2]
+    sv_out[T_EQP] = y[Y_EQ]
+    sv_out[T_NIT] = nit
+    sv_out[T_PLASTIC] = 1.0 if plastic else 0.0
+    if plastic:
+        _tangent_w(w, D)
+    else:
+        G, K = moduli((y[0] + y[1] + y[2]) / 3.0, y[Y_E], pr)
+        _iso_tangent(D, K, G, 1.0)
+    return OK
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def _integrate_any(sig, sv, de, pr, sig_out, sv_out, D):
+    """The integration of one increment by the integrator props[Q_INTEG] selects."""
+    if pr[Q_INTEG] == INTEG_CUTTING_PLANE:
+        return _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, np.empty(NY),
+                             np.empty(6), np.empty(NW), np.empty(NY), np.zeros(6),
+                             np.empty(6), np.empty(6), np.empty(NY), np.empty(NW),
+                             np.empty(6))
+    return _integrate(sig, sv, de, pr, sig_out, sv_out, D)
+
+
 @njit(cache=True, parallel=True, fastmath=_FM, error_model="numpy")
 def sand_batch(sig, sv, de, pr, sig_out, sv_out, D, status):
-    for i in prange(sig.shape[0]):
+    n = sig.shape[0]
+    if pr[Q_INTEG] == INTEG_CUTTING_PLANE and pr[Q_TANG] != TANGENT_ALGORITHMIC:
+        # chunks with their own work arrays: the return costs ~1 us, a heap allocation
+        # per point would be a tenth of it
+        nch = (n + 255) // 256
+        for c in prange(nch):
+            y = np.empty(NY)
+            ain = np.empty(6)
+            w = np.empty(NW)
+            dy = np.empty(NY)
+            zero = np.zeros(6)
+            ntr = np.empty(6)
+            dd = np.empty(6)
+            ym = np.empty(NY)
+            wm = np.empty(NW)
+            s0 = np.empty(6)
+            for k in range(c * n // nch, (c + 1) * n // nch):
+                status[k] = _cp_integrate(sig[k], sv[k], de[k], pr, sig_out[k], sv_out[k],
+                                          D[k], y, ain, w, dy, zero, ntr, dd, ym, wm, s0)
+        return
+    for i in prange(n):
         status[i] = sand_update(sig[i], sv[i], de[i], pr, sig_out[i], sv_out[i], D[i])
 
 

@@ -62,6 +62,7 @@ STATEV_NAMES_SAND = (("e",) + tuple(f"alpha_{c}" for c in _V) + tuple(f"z_{c}" f
                      + ("eps_v_p", "eps_q_p", "iterations", "plastic")
                      + tuple(f"F_{c}" for c in _V) + tuple(f"eps_p_{c}" for c in _V))
 assert len(STATEV_NAMES_SAND) == NSTATV_SAND
+INTEGRATORS = ("explicit", "cutting_plane")
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,12 @@ class DafaliasManzari:
     max_substeps: int = 100000
     utol: float = 1e-2
     tangent: str = "continuum"
+    integrator: str = "explicit"
+    cp_maxit: int = 25
+    cp_max_split: int = 6
+    cp_tol: float = 1e-10
+    cp_midpoint: bool = True
+    cp_etol: float = 0.02
 
     nstatv = NSTATV_SAND
     statev_names = STATEV_NAMES_SAND
@@ -144,6 +151,15 @@ class DafaliasManzari:
         _num("ftol", self.ftol, 0.0, 1e-3)
         _num("utol", self.utol, 0.0, 1.0)
         _num("max_substeps", self.max_substeps, 0.0, None)
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got "
+                             f"{self.integrator!r}")
+        for name, v, lo, hi in (("cp_maxit", self.cp_maxit, 1, 1000),
+                                ("cp_max_split", self.cp_max_split, 0, 20)):
+            if not (isinstance(v, (int, np.integer)) and lo <= v <= hi):
+                raise ValueError(f"{name} = {v!r} must be an integer in [{lo}, {hi}]")
+        _num("cp_tol", self.cp_tol, 0.0, 1e-4)
+        _num("cp_etol", self.cp_etol, 0.0, None)
         if self.tangent not in ("continuum", "algorithmic"):
             raise ValueError(f"tangent must be 'continuum' or 'algorithmic', got "
                              f"{self.tangent!r}")
@@ -162,17 +178,26 @@ class DafaliasManzari:
                      (SK.Q_CF, self.c_F), (SK.Q_STOL, self.stol), (SK.Q_FTOL, self.ftol),
                      (SK.Q_MAXSTEPS, self.max_substeps), (SK.Q_UTOL, self.utol),
                      (SK.Q_TANG, SK.TANGENT_ALGORITHMIC if self.tangent == "algorithmic"
-                      else SK.TANGENT_CONTINUUM)):
+                      else SK.TANGENT_CONTINUUM),
+                     (SK.Q_INTEG, SK.INTEG_CUTTING_PLANE if self.integrator == "cutting_plane"
+                      else SK.INTEG_EXPLICIT),
+                     (SK.Q_CPIT, self.cp_maxit), (SK.Q_CPSPLIT, self.cp_max_split),
+                     (SK.Q_CPTOL, self.cp_tol), (SK.Q_CPMID, float(bool(self.cp_midpoint))),
+                     (SK.Q_CPETOL, self.cp_etol)):
             p[k] = v
         return p
 
     def batch_kernel(self, integrator=None):
-        """(kernel, props) for :func:`constitutive.model.update_batch`. Only the explicit
-        substepping integrator exists ("explicit"; None means it)."""
-        if integrator not in (None, "explicit"):
-            raise ValueError(f"integrator must be 'explicit' (or None) for the sand model, "
-                             f"got {integrator!r}")
-        return SK.sand_batch, self.props
+        """(kernel, props) for :func:`constitutive.model.update_batch`: ``integrator``
+        "explicit" (substepping) or "cutting_plane"; None is the model's ``integrator``."""
+        if integrator not in (None,) + INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS} (or None) for the "
+                             f"sand model, got {integrator!r}")
+        pr = self.props
+        if integrator is not None:
+            pr[SK.Q_INTEG] = (SK.INTEG_CUTTING_PLANE if integrator == "cutting_plane"
+                              else SK.INTEG_EXPLICIT)
+        return SK.sand_batch, pr
 
     def check_statev(self, statev):
         sv = np.atleast_2d(statev)
