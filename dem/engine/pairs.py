@@ -17,10 +17,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .cell import inverse3, face_thickness
 from .layout import PR
+from .threads import renamed
 
 
 @njit(cache=True, error_model="numpy")
@@ -56,123 +57,37 @@ def wrap_positions(pdat, h, hinv, dim):
 
 
 @njit(cache=True, error_model="numpy")
-def _add_pair(i, j, k, new_ij, new_hist, n, old_ij, old_hist, old_off):
-    # history rows are structure-of-arrays: hist[component, pair]
-    if n >= new_ij.shape[0]:
-        return n + 1
-    new_ij[n, 0] = i
-    new_ij[n, 1] = j
-    new_ij[n, 2] = k
-    for c in range(new_hist.shape[0]):
-        new_hist[c, n] = 0.0
-    for q in range(old_off[i], old_off[i + 1]):
-        if old_ij[q, 1] == j:
-            for c in range(new_hist.shape[0]):
-                new_hist[c, n] = old_hist[c, q]
-            break
+def _add_pair(i, j, k, new_ij, n):
+    if n < new_ij.shape[0]:
+        new_ij[n, 0] = i
+        new_ij[n, 1] = j
+        new_ij[n, 2] = k
     return n + 1
 
 
 @njit(cache=True, error_model="numpy")
-def build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new_hist, new_off):
-    """Rebuild the half pair list (i < j) within r_i + r_j + skin, leaving out pairs of one
-    rigid group (grp[i] == grp[j]: two members of a clump).
+def _carry_history(p, new_ij, new_hist, old_ij, old_hist, old_off):
+    """History of new pair p: that of the same (i, j) among the old pairs of i, else zero.
+    History rows are structure-of-arrays (hist[component, pair]), so walking p in order
+    writes every row as a stream."""
+    i = new_ij[p, 0]
+    j = new_ij[p, 1]
+    for q in range(old_off[i], old_off[i + 1]):
+        if old_ij[q, 1] == j:
+            for c in range(new_hist.shape[0]):
+                new_hist[c, p] = old_hist[c, q]
+            return
+    for c in range(new_hist.shape[0]):
+        new_hist[c, p] = 0.0
 
-    Positions must already be wrapped. History arrays are (6, capacity). Returns the
-    number of pairs found; if that exceeds
-    the capacity of ``new_ij`` nothing past the capacity is written and the caller must
-    grow the arrays and build again.
-    """
-    n = pdat.shape[0]
-    hinv = np.empty((3, 3))
-    inverse3(h, hinv)
-    rmax = 0.0
-    for i in range(n):
-        rmax = max(rmax, pdat[i, PR])
-    cut = 2.0 * rmax + skin
-    nb = np.ones(3, np.int64)
-    brute = False
-    for a in range(dim):
-        nb[a] = max(1, int(face_thickness(h, a) / cut))
-        if nb[a] < 3:
-            brute = True
-    count = 0
-    if brute:
-        # small or thin cells: test every pair against every periodic image, keep the nearest
-        kzr = 1 if dim == 3 else 0
-        for i in range(n):
-            new_off[i] = count
-            for j in range(i + 1, n):
-                best = 1e300
-                bk = 0
-                for kx in range(-1, 2):
-                    for ky in range(-1, 2):
-                        for kz in range(-kzr, kzr + 1):
-                            lx = pdat[j, 0] - pdat[i, 0] + h[0, 0] * kx + h[0, 1] * ky + h[0, 2] * kz
-                            ly = pdat[j, 1] - pdat[i, 1] + h[1, 0] * kx + h[1, 1] * ky + h[1, 2] * kz
-                            lz = pdat[j, 2] - pdat[i, 2] + h[2, 0] * kx + h[2, 1] * ky + h[2, 2] * kz
-                            d2 = lx * lx + ly * ly + lz * lz
-                            if d2 < best:
-                                best = d2
-                                bk = image_index(kx, ky, kz)
-                rc = pdat[i, PR] + pdat[j, PR] + skin
-                if best < rc * rc and grp[i] != grp[j]:
-                    count = _add_pair(i, j, bk, new_ij, new_hist, count, old_ij, old_hist, old_off)
-        new_off[n] = count
-        return count
 
-    # a sparse system (a gas, two bodies in a big cell) needs no more bins than particles:
-    # coarser bins stay correct, they only hold more candidates
-    while nb[0] * nb[1] * nb[2] > max(27, 2 * n):
-        a = 0
-        for q in range(1, dim):
-            if nb[q] > nb[a]:
-                a = q
-        if nb[a] <= 3:
-            break
-        nb[a] -= max(1, nb[a] // 4)
-        if nb[a] < 3:
-            nb[a] = 3
-    nbins = nb[0] * nb[1] * nb[2]
-    bin_of = np.empty(n, np.int64)
-    bx = np.empty((n, 3), np.int64)
-    cnt = np.zeros(nbins + 1, np.int64)
-    for i in range(n):
-        for a in range(3):
-            s = hinv[a, 0] * pdat[i, 0] + hinv[a, 1] * pdat[i, 1] + hinv[a, 2] * pdat[i, 2]
-            b = int(s * nb[a])
-            if b < 0:
-                b = 0
-            elif b >= nb[a]:
-                b = nb[a] - 1
-            bx[i, a] = b
-        bi = (bx[i, 0] * nb[1] + bx[i, 1]) * nb[2] + bx[i, 2]
-        bin_of[i] = bi
-        cnt[bi + 1] += 1
-    for b in range(nbins):
-        cnt[b + 1] += cnt[b]
-    fill = cnt[:-1].copy()
-    members = np.empty(n, np.int64)
-    for i in range(n):
-        members[fill[bin_of[i]]] = i
-        fill[bin_of[i]] += 1
-    # half shell: every pair of bins is visited once (13 forward neighbours in 3D, 4 in
-    # 2D, plus the bin itself), so each pair of particles is tested once
-    offs = np.zeros((14, 3), np.int64)
-    noff = 1
-    zr = 1 if dim == 3 else 0
-    for dx in range(-1, 2):
-        for dy in range(-1, 2):
-            for dz in range(-zr, zr + 1):
-                if (dx, dy, dz) > (0, 0, 0):
-                    offs[noff, 0] = dx
-                    offs[noff, 1] = dy
-                    offs[noff, 2] = dz
-                    noff += 1
-    cap = new_ij.shape[0]
-    raw = np.empty((cap, 3), np.int32)
+@njit(cache=True, error_model="numpy")
+def _search_bins(b_lo, b_hi, nb, offs, noff, cnt, members, pdat, grp, h, skin, raw, r0, r1):
+    """Pairs within the cut-off found from bins b_lo..b_hi−1 (half shell), written as
+    (i, j, image) with i < j to raw[r0:r1] in order of discovery. Returns how many were
+    found; past r1 they are counted, not written."""
     found = 0
-    for b in range(nbins):
+    for b in range(b_lo, b_hi):
         b0 = b // (nb[1] * nb[2])
         b1 = (b // nb[2]) % nb[1]
         b2 = b % nb[2]
@@ -205,26 +120,187 @@ def build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new_
                     lz = pdat[j, 2] - xi2
                     rc = ri + pdat[j, PR]
                     if lx * lx + ly * ly + lz * lz < rc * rc and grp[i] != grp[j]:
-                        if found < cap:
+                        w = r0 + found
+                        if w < r1:
                             if i < j:
-                                raw[found, 0] = i
-                                raw[found, 1] = j
-                                raw[found, 2] = kimg
+                                raw[w, 0] = i
+                                raw[w, 1] = j
+                                raw[w, 2] = kimg
                             else:  # store it the other way round: l -> -l
-                                raw[found, 0] = j
-                                raw[found, 1] = i
-                                raw[found, 2] = 26 - kimg
+                                raw[w, 0] = j
+                                raw[w, 1] = i
+                                raw[w, 2] = 26 - kimg
                         found += 1
-    if found > cap:
-        return found
-    # counting sort by i (stable, so the order is that of discovery), merging history
-    _csr_offsets(raw, 0, found, n, new_off)
-    fill = new_off[:n].copy()
-    for q in range(found):
-        i = raw[q, 0]
-        _add_pair(i, raw[q, 1], raw[q, 2], new_ij, new_hist, fill[i], old_ij, old_hist, old_off)
-        fill[i] += 1
     return found
+
+
+# bins are searched in this many chunks (whatever the thread count, so that the order of
+# discovery, and with it every result, is the same for any number of threads)
+SEARCH_CHUNKS = 32
+
+
+def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new_hist, new_off):
+    """Rebuild the half pair list (i < j) within r_i + r_j + skin, leaving out pairs of one
+    rigid group (grp[i] == grp[j]: two members of a clump), sorted by i (CSR offsets in
+    ``new_off``), with the contact history of pairs that were listed before.
+
+    Positions must already be wrapped. History arrays are (HIST_ROWS, capacity). Returns
+    the number of pairs found; if that exceeds the capacity of ``new_ij`` nothing past the
+    capacity is written and the caller must grow the arrays and build again.
+
+    Compiled twice (``build_pairs`` serial, ``build_pairs_parallel``): the bin search runs
+    over fixed chunks of bins, each writing its own segment of the candidate buffer, and the
+    history merge runs over the sorted pairs, so both give the same list in the same order.
+    """
+    n = pdat.shape[0]
+    cap = new_ij.shape[0]
+    hinv = np.empty((3, 3))
+    inverse3(h, hinv)
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, pdat[i, PR])
+    cut = 2.0 * rmax + skin
+    nb = np.ones(3, np.int64)
+    brute = False
+    for a in range(dim):
+        nb[a] = max(1, int(face_thickness(h, a) / cut))
+        if nb[a] < 3:
+            brute = True
+    if brute:
+        # small or thin cells: test every pair against every periodic image, keep the nearest
+        count = 0
+        kzr = 1 if dim == 3 else 0
+        for i in range(n):
+            new_off[i] = min(count, cap)
+            for j in range(i + 1, n):
+                best = 1e300
+                bk = 0
+                for kx in range(-1, 2):
+                    for ky in range(-1, 2):
+                        for kz in range(-kzr, kzr + 1):
+                            lx = pdat[j, 0] - pdat[i, 0] + h[0, 0] * kx + h[0, 1] * ky + h[0, 2] * kz
+                            ly = pdat[j, 1] - pdat[i, 1] + h[1, 0] * kx + h[1, 1] * ky + h[1, 2] * kz
+                            lz = pdat[j, 2] - pdat[i, 2] + h[2, 0] * kx + h[2, 1] * ky + h[2, 2] * kz
+                            d2 = lx * lx + ly * ly + lz * lz
+                            if d2 < best:
+                                best = d2
+                                bk = image_index(kx, ky, kz)
+                rc = pdat[i, PR] + pdat[j, PR] + skin
+                if best < rc * rc and grp[i] != grp[j]:
+                    count = _add_pair(i, j, bk, new_ij, count)
+        new_off[n] = min(count, cap)
+        if count <= cap:
+            for p in range(count):
+                _carry_history(p, new_ij, new_hist, old_ij, old_hist, old_off)
+        return count
+
+    # a sparse system (a gas, two bodies in a big cell) needs no more bins than particles:
+    # coarser bins stay correct, they only hold more candidates
+    while nb[0] * nb[1] * nb[2] > max(27, 2 * n):
+        a = 0
+        for q in range(1, dim):
+            if nb[q] > nb[a]:
+                a = q
+        if nb[a] <= 3:
+            break
+        nb[a] -= max(1, nb[a] // 4)
+        if nb[a] < 3:
+            nb[a] = 3
+    nbins = nb[0] * nb[1] * nb[2]
+    bin_of = np.empty(n, np.int64)
+    cnt = np.zeros(nbins + 1, np.int64)
+    for i in range(n):
+        bi = 0
+        for a in range(3):
+            s = hinv[a, 0] * pdat[i, 0] + hinv[a, 1] * pdat[i, 1] + hinv[a, 2] * pdat[i, 2]
+            b = int(s * nb[a])
+            if b < 0:
+                b = 0
+            elif b >= nb[a]:
+                b = nb[a] - 1
+            bi = bi * nb[a] + b
+        bin_of[i] = bi
+        cnt[bi + 1] += 1
+    for b in range(nbins):
+        cnt[b + 1] += cnt[b]
+    fill = cnt[:-1].copy()
+    members = np.empty(n, np.int64)
+    for i in range(n):
+        members[fill[bin_of[i]]] = i
+        fill[bin_of[i]] += 1
+    # half shell: every pair of bins is visited once (13 forward neighbours in 3D, 4 in
+    # 2D, plus the bin itself), so each pair of particles is tested once
+    offs = np.zeros((14, 3), np.int64)
+    noff = 1
+    zr = 1 if dim == 3 else 0
+    for dx in range(-1, 2):
+        for dy in range(-1, 2):
+            for dz in range(-zr, zr + 1):
+                if (dx, dy, dz) > (0, 0, 0):
+                    offs[noff, 0] = dx
+                    offs[noff, 1] = dy
+                    offs[noff, 2] = dz
+                    noff += 1
+    # chunks of bins holding about equal numbers of particles; each writes its candidates
+    # to a segment of ``raw`` sized by its share of the particles, with headroom
+    nch = min(SEARCH_CHUNKS, nbins)
+    blo = np.empty(nch + 1, np.int64)
+    b = 0
+    for c in range(nch):
+        while b < nbins and cnt[b] * nch < c * n:
+            b += 1
+        blo[c] = b
+    blo[nch] = nbins
+    rcap = cap + cap // 2 + 16 * nch
+    seg = np.empty(nch + 1, np.int64)
+    for c in range(nch + 1):
+        seg[c] = (rcap * cnt[blo[c]]) // max(n, 1)
+    raw = np.empty((rcap, 3), np.int32)
+    found = np.zeros(nch, np.int64)
+    for c in prange(nch):
+        found[c] = _search_bins(blo[c], blo[c + 1], nb, offs, noff, cnt, members, pdat, grp,
+                                h, skin, raw, seg[c], seg[c + 1])
+    total = 0
+    fits = True
+    for c in range(nch):
+        total += found[c]
+        if found[c] > seg[c + 1] - seg[c]:
+            fits = False
+    if total > cap:
+        return total
+    if not fits:
+        # one chunk found more than its share: search again in one sweep (same order)
+        _search_bins(0, nbins, nb, offs, noff, cnt, members, pdat, grp, h, skin, raw, 0, rcap)
+        seg[0] = 0
+        found[0] = total
+        for c in range(1, nch):
+            seg[c] = total
+            found[c] = 0
+    # stable counting sort by i (the order within one i is that of discovery)
+    for k in range(n + 1):
+        new_off[k] = 0
+    for c in range(nch):
+        for q in range(seg[c], seg[c] + found[c]):
+            new_off[raw[q, 0] + 1] += 1
+    for k in range(n):
+        new_off[k + 1] += new_off[k]
+    put = new_off[:n].copy()
+    for c in range(nch):
+        for q in range(seg[c], seg[c] + found[c]):
+            i = raw[q, 0]
+            d = put[i]
+            new_ij[d, 0] = i
+            new_ij[d, 1] = raw[q, 1]
+            new_ij[d, 2] = raw[q, 2]
+            put[i] = d + 1
+    for p in prange(total):
+        _carry_history(p, new_ij, new_hist, old_ij, old_hist, old_off)
+    return total
+
+
+build_pairs = njit(cache=True, error_model="numpy")(renamed(_build_pairs, "build_pairs"))
+build_pairs_parallel = njit(parallel=True, cache=True, error_model="numpy")(
+    renamed(_build_pairs, "build_pairs_parallel"))
 
 
 @njit(cache=True, error_model="numpy")

@@ -2,7 +2,8 @@
 
 One call of ``advance`` runs up to ``nsteps`` steps of
 
-1. neighbour-list rebuild when the skin criterion says so (serial, rare);
+1. neighbour-list rebuild when the skin criterion says so (the bin search and the history
+   merge parallel, in fixed chunks: ``pairs.build_pairs_parallel``);
 2. pair forces — parallel over fixed chunks of pairs, each pair writing its own row, so
    there are no races; the chunk partial sums (stress, energies, counts) are added in a
    fixed order, so the result does not depend on the number of threads;
@@ -28,7 +29,6 @@ stop condition met, non-finite state) instead of raising.
 from __future__ import annotations
 
 import math
-import types
 
 import numba
 import numpy as np
@@ -43,7 +43,9 @@ from .layout import (A_D_DAMP, A_D_FRIC, A_D_VISC, A_E_EL, A_KE_R, A_KE_T, A_MAX
                      LAW_MU_R, LAW_ZETA_N, LAW_ZETA_T, NACC, PAIR_CHUNK, PART_CHUNK, PI, PM,
                      PR, PV, PW, ST_DONE, ST_NON_FINITE, ST_PAIR_CAPACITY, ST_STOPPED,
                      BODY_CHUNK, BM, BQ, BL, BI, BW, BV, BX, BS_F, BS_T, BS_C)
-from .pairs import build_pairs, build_adjacency, image_shifts, wrap_positions
+from .pairs import (build_pairs, build_pairs_parallel, build_adjacency, image_shifts,
+                    wrap_positions)
+from .threads import renamed
 from .servo import servo_rates, stop_reached
 
 
@@ -174,7 +176,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs, rs,
                 acc[A_NPAIRS] = npairs_old
                 acc[A_REBUILD] = float(cnt)
                 return ST_PAIR_CAPACITY
-            for p in range(cnt):
+            for p in prange(cnt):
                 for q in range(3):
                     pij[p, q] = new_ij[p, q]
                 for q in range(hs.shape[0]):
@@ -463,16 +465,6 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs, rs,
     return ST_DONE
 
 
-def _renamed(f, name, **globals_):
-    # Numba's on-disk cache is keyed by the function's qualified name, not by its
-    # compilation flags: each compilation needs a function object of its own name.
-    # ``globals_`` rebinds names for one compilation only.
-    g = types.FunctionType(f.__code__, {**f.__globals__, **globals_}, name, f.__defaults__,
-                           f.__closure__)
-    g.__qualname__ = name
-    return g
-
-
 # One source, two compilations: the serial one avoids waking threads for small systems
 # or single-thread runs; both give bit-identical results (the chunking is the same).
 # The serial one must not call numba.get_thread_id: outside a parallel compilation that
@@ -480,6 +472,7 @@ def _renamed(f, name, **globals_):
 # loaded from the on-disk cache in another process then jumps to a stale address and
 # crashes (seen with every layer, Numba 0.68.1).
 advance_parallel = njit(parallel=True, cache=True, error_model="numpy")(
-    _renamed(_advance, "advance_parallel", _thread_id=numba.get_thread_id))
+    renamed(_advance, "advance_parallel", _thread_id=numba.get_thread_id,
+             build_pairs=build_pairs_parallel))
 advance_serial = njit(parallel=False, cache=True, error_model="numpy")(
-    _renamed(_advance, "advance_serial", _thread_id=_no_thread))
+    renamed(_advance, "advance_serial", _thread_id=_no_thread))

@@ -66,6 +66,18 @@ def _touch(a):
         a[c] += 1.0
 
 
+def renamed(f, name, **globals_):
+    """A copy of the Python function ``f`` named ``name``, with ``globals_`` rebinding
+    names for this copy only: one source compiled several ways (serial and parallel).
+    Numba's on-disk cache is keyed by the function's qualified name, not by its
+    compilation flags, so each compilation needs a function object of its own name."""
+    import types
+    g = types.FunctionType(f.__code__, {**f.__globals__, **globals_}, name, f.__defaults__,
+                           f.__closure__)
+    g.__qualname__ = name
+    return g
+
+
 def current_layer() -> str | None:
     """The layer Numba started, or None if no parallel region has run in this process."""
     try:
