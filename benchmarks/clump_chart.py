@@ -9,6 +9,7 @@ line per scene and model, and the cheapest model within the scatter of the refer
 (the clump with the most members) per scene.
 
     python benchmarks/clump_chart.py --json --png docs/img/clump_models.png
+    python benchmarks/clump_chart.py --png-size docs/img/clump_size.png   # size convergence
 """
 from __future__ import annotations
 
@@ -22,11 +23,13 @@ import numpy as np
 
 
 def summarise(lines):
+    """One row per scene, model, pressure, preparation, size and strain: seeds averaged."""
     groups = defaultdict(list)
     for r in lines:
-        groups[(r["scene"], r["model"], r["p0"], r.get("mu_prep", 0.1))].append(r)
+        groups[(r["scene"], r["model"], r["p0"], r.get("mu_prep", 0.1),
+                r.get("n_bodies_requested", 200), r.get("strain_target", 0.25))].append(r)
     out = []
-    for (scene, model, p0, mu_prep), rs in sorted(groups.items()):
+    for (scene, model, p0, mu_prep, n, strain), rs in sorted(groups.items()):
         val = [r["noncoaxial"] if scene == "ss" else r["M"] for r in rs]
         if len(rs) > 1:
             err = float(np.std(val, ddof=1))
@@ -36,7 +39,7 @@ def summarise(lines):
         else:
             err = float(rs[0].get("M_scatter", float("nan")))
         out.append({"scene": scene, "model": model, "p0": p0, "mu_prep": mu_prep,
-                    "seeds": len(rs),
+                    "n": n, "strain": strain, "seeds": len(rs), "values": val,
                     "value": float(np.mean(val)), "err": err,
                     "cpu_s": float(np.mean([r["shear_cpu_s"] for r in rs])),
                     "members_per_body": rs[0]["n_spheres"] / rs[0]["n_bodies"],
@@ -80,8 +83,10 @@ def rolling_match(rows):
     for key in sorted({(r["scene"], r["p0"], r["mu_prep"]) for r in rows}):
         rs = [r for r in rows if (r["scene"], r["p0"], r["mu_prep"]) == key]
         cl = _reference_candidates(rs)
+        # the μ_r series at the scenes' friction μ = 0.5 ("rr<mu_r>" without "mu")
         pts = sorted((0.0 if r["model"] == "spheres" else float(r["model"][2:]), r["value"])
-                     for r in rs if r["model"] == "spheres" or r["model"].startswith("rr"))
+                     for r in rs if r["model"] == "spheres"
+                     or (r["model"].startswith("rr") and "mu" not in r["model"]))
         if not cl or len(pts) < 2:
             continue
         ref = max(cl, key=lambda r: (r["members_per_body"], r["seeds"]))
@@ -165,26 +170,103 @@ def plot_angles(lines, png):
     fig.savefig(png, dpi=110)
 
 
+#: the size-convergence series: (scene, p0, μ_prep) of the scenes run at several sizes
+SIZE_SCENES = (("ac", 100e3, 0.1), ("ae", 100e3, 0.1), ("ss", 400e3, 0.5))
+
+
+def size_convergence(rows, strain: float = 0.25):
+    """Per scene of ``SIZE_SCENES`` and model run at two or more sizes: the value at each
+    size (seeds averaged, ± their spread) and, for each smaller size, whether its value lies
+    within the larger of its own and the largest sample's error bars (the rule of
+    ``cheapest``)."""
+    res = []
+    for scene, p0, mu_prep in SIZE_SCENES:
+        here = [r for r in rows if (r["scene"], r["p0"], r["mu_prep"], r["strain"])
+                == (scene, p0, mu_prep, strain)]
+        for model in sorted({r["model"] for r in here}):
+            rs = sorted((r for r in here if r["model"] == model), key=lambda r: r["n"])
+            if len(rs) < 2:
+                continue
+            big = rs[-1]
+            res.append({"scene": scene, "p0": p0, "model": model, "largest_n": big["n"],
+                        "sizes": [{"n": r["n"], "seeds": r["seeds"], "value": r["value"],
+                                   "err": r["err"], "cpu_s": r["cpu_s"],
+                                   "within_largest": abs(r["value"] - big["value"])
+                                   <= max(r["err"], big["err"])} for r in rs]})
+    return res
+
+
+def plot_size(rows, png, strain: float = 0.25):
+    """M_c, M_e and α − β against the number of bodies (log axis), one line per model,
+    each seed a small dot, the seed mean ± spread a marker."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    conv = size_convergence(rows, strain)
+    fig, axes = plt.subplots(1, len(SIZE_SCENES), figsize=(4.6 * len(SIZE_SCENES), 3.8),
+                             squeeze=False)
+    colour = {"spheres": "k", "rr": "tab:blue", "clump": "tab:red"}
+    for ax, (scene, p0, _) in zip(axes.ravel(), SIZE_SCENES):
+        series = [c for c in conv if c["scene"] == scene]
+        for j, c in enumerate(series):
+            m = c["model"]
+            kind = "spheres" if m == "spheres" else "rr" if m.startswith("rr") else "clump"
+            col = colour[kind] if "mu" not in m[2:] else "tab:purple"
+            shift = 1.0 + 0.03 * (j - 0.5 * (len(series) - 1))   # side by side in log n
+            ns = [z["n"] * shift for z in c["sizes"]]
+            ax.errorbar(ns, [z["value"] for z in c["sizes"]], yerr=[z["err"] for z in c["sizes"]],
+                        fmt="o-", color=col, capsize=2, label=m)
+            for r in rows:
+                if (r["scene"], r["p0"], r["model"], r["strain"]) == (scene, p0, m, strain):
+                    ax.plot([r["n"] * shift] * len(r["values"]), r["values"], ".", color=col,
+                            alpha=0.4, ms=4)
+        ax.set_xscale("log")
+        ticks = sorted({z["n"] for c in series for z in c["sizes"]})
+        ax.set_xticks(ticks)
+        ax.set_xticklabels([str(t) for t in ticks])
+        ax.minorticks_off()
+        ax.set_xlabel("bodies in the periodic cell")
+        ax.set_ylabel("noncoaxial angle α − β, °" if scene == "ss"
+                      else "critical stress ratio M = q/p")
+        ax.set_title(f"{scene.upper()} at {p0 / 1e3:g} kPa: size convergence", fontsize=9)
+        if scene in ("ac", "ae"):
+            ax.axhline(1.092 if scene == "ac" else 0.837, color="tab:green", ls="--", lw=1,
+                       label=f"seed 002 clumps M_{'c' if scene == 'ac' else 'e'}")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    Path(png).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", default=str(Path(__file__).with_name("out") / "clump_scenes.jsonl"))
     ap.add_argument("--png", default=None)
     ap.add_argument("--png-angles", default=None,
                     help="also draw α and β against γ of the simple-shear runs")
+    ap.add_argument("--png-size", default=None,
+                    help="also draw the size convergence (SIZE_SCENES against bodies)")
+    ap.add_argument("--n", type=int, default=200, help="bodies of the model chart's runs")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     lines = [json.loads(x) for x in Path(args.runs).read_text().splitlines() if x.strip()]
-    rows = summarise(lines)
+    every = summarise(lines)
+    # the model chart: the scenes at their standard size and strain
+    rows = [r for r in every if r["n"] == args.n and r["strain"] == 0.25]
     if args.png:
         plot(rows, args.png)
     if args.png_angles:
-        plot_angles(lines, args.png_angles)
-    for r in rows:
+        plot_angles([x for x in lines if x.get("n_bodies_requested", 200) == args.n], args.png_angles)
+    if args.png_size:
+        plot_size(every, args.png_size)
+    for r in every:
         print(json.dumps(r) if args.json else r)
     for c in cheapest(rows):
         print(json.dumps({"cheapest": c}) if args.json else c)
     for c in rolling_match(rows):
         print(json.dumps({"rolling_match": c}) if args.json else c)
+    for c in size_convergence(every):
+        print(json.dumps({"size": c}) if args.json else c)
 
 
 if __name__ == "__main__":

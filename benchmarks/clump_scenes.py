@@ -16,7 +16,8 @@ Scenes (compression-positive stresses, periodic cell, drained):
   plastic increments) and the noncoaxial angle α − β (Eq. 8), averaged over γ ∈ [0.05, 0.15]
   and reported at each record.
 
-Models: ``spheres``; ``rr<mu_r>`` (spheres with ``RollingResistance(mu_r)``); ``clump<AR>x<K>``
+Models: ``spheres``; ``rr<mu_r>`` (spheres with ``RollingResistance(mu_r)``;
+``rr<mu_r>mu<mu>`` also sets the test friction, default 0.5); ``clump<AR>x<K>``
 (K-member chains approximating a prolate spheroid of aspect AR, ``dem.lab.shapes``).
 Spheres: radii uniform in [0.7, 1.3] mm; clumps: minor semi-axes chosen so that their
 volume-equivalent radii are 0.85 and 1.15 mm (half and half). Law: linear kn = 1e5 N/m,
@@ -45,7 +46,8 @@ def _model(spec: str):
     if spec == "spheres":
         return {"kind": "spheres", "mu_r": 0.0}
     if spec.startswith("rr"):
-        return {"kind": "spheres", "mu_r": float(spec[2:])}
+        mu_r, _, mu = spec[2:].partition("mu")
+        return {"kind": "spheres", "mu_r": float(mu_r), "mu": float(mu) if mu else 0.5}
     if spec.startswith("clump"):
         ar, k = spec[5:].split("x")
         return {"kind": "clumps", "aspect": float(ar), "k": int(k)}
@@ -62,8 +64,9 @@ def prepare(spec: str, n: int, p0: float, seed: int, mu_prep: float, cache: Path
     key = (f"{spec}" if m["kind"] == "clumps" else "spheres") + f"_n{n}_p{p0:g}_s{seed}_m{mu_prep:g}"
     path = cache / f"{key}.npz"
     t0 = time.perf_counter()
+    c0 = time.process_time()
     if path.exists():
-        return Simulation.load_checkpoint(path), 0.0
+        return Simulation.load_checkpoint(path), 0.0, 0.0
     if m["kind"] == "spheres":
         parts, cell = random_packing(n, (0.7e-3, 1.3e-3), seed=seed)
         law = ContactLaw(LinearNormal(kn=1e5), CoulombTangential(mu=mu_prep, ks=0.75e5))
@@ -77,7 +80,7 @@ def prepare(spec: str, n: int, p0: float, seed: int, mu_prep: float, cache: Path
         sim = clump_simulation(cl, cell, mu=mu_prep, local_damping=0.2)
         compact_clumps(sim, p0, tol_stress=0.005, tol_unbalanced=0.01)
     sim.save_checkpoint(path)
-    return sim, time.perf_counter() - t0
+    return sim, time.perf_counter() - t0, time.process_time() - c0
 
 
 def _angles(sim, f_prev):
@@ -93,7 +96,7 @@ def shear(sim, spec: str, scene: str, p0: float, strain: float, records: int = 5
     from dataclasses import replace
     from dem import RollingResistance, ServoSettings
     m = _model(spec)
-    sim.set_friction(0.5)
+    sim.set_friction(m.get("mu", 0.5))
     if m.get("mu_r", 0.0) > 0:
         sim.law = replace(sim.law, rolling=RollingResistance(mu_r=m["mu_r"]))
     d = 2.0 * float(np.mean(sim.radius)) if sim.clumps is None else float(np.mean(
@@ -181,10 +184,10 @@ def main(argv=None):
         if key in done:
             continue
         p_prep = 0.5 * args.p0 if args.scene == "ss" else args.p0
-        sim, prep_s = prepare(spec, args.n, p_prep, args.seed, args.mu_prep, cache)
+        sim, prep_s, prep_cpu = prepare(spec, args.n, p_prep, args.seed, args.mu_prep, cache)
         e0 = sim.void_ratio
         r = shear(sim, spec, args.scene, args.p0, args.strain)
-        r.update(e0=e0, prep_wall_s=prep_s, n_bodies_requested=args.n, seed=args.seed,
+        r.update(e0=e0, prep_wall_s=prep_s, prep_cpu_s=prep_cpu, n_bodies_requested=args.n, seed=args.seed,
                  strain_target=args.strain, mu_prep=args.mu_prep)
         with out.open("a") as fh:
             fh.write(json.dumps(r) + "\n")
