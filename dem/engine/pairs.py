@@ -82,7 +82,7 @@ def _carry_history(p, new_ij, new_hist, old_ij, old_hist, old_off):
 
 
 @njit(cache=True, error_model="numpy")
-def _search_bins(b_lo, b_hi, nb, offs, noff, cnt, members, pdat, grp, h, skin, raw, r0, r1):
+def _search_bins(b_lo, b_hi, nb, offs, noff, cnt, members, xs, gs, h, skin, raw, r0, r1):
     """Pairs within the cut-off found from bins b_lo..b_hi−1 (half shell), written as
     (i, j, image) with i < j to raw[r0:r1] in order of discovery. Returns how many were
     found; past r1 they are counted, not written."""
@@ -107,19 +107,20 @@ def _search_bins(b_lo, b_hi, nb, offs, noff, cnt, members, pdat, grp, h, skin, r
             other = (c0 * nb[1] + c1) * nb[2] + c2
             kimg = image_index(k0, k1, k2)
             for m in range(cnt[b], cnt[b + 1]):
-                i = members[m]
-                xi0 = pdat[i, 0] - sx
-                xi1 = pdat[i, 1] - sy
-                xi2 = pdat[i, 2] - sz
-                ri = pdat[i, PR] + skin
+                xi0 = xs[m, 0] - sx
+                xi1 = xs[m, 1] - sy
+                xi2 = xs[m, 2] - sz
+                ri = xs[m, 3] + skin
+                gi = gs[m]
                 start = m + 1 if o == 0 else cnt[other]
                 for m2 in range(start, cnt[other + 1]):
-                    j = members[m2]
-                    lx = pdat[j, 0] - xi0
-                    ly = pdat[j, 1] - xi1
-                    lz = pdat[j, 2] - xi2
-                    rc = ri + pdat[j, PR]
-                    if lx * lx + ly * ly + lz * lz < rc * rc and grp[i] != grp[j]:
+                    lx = xs[m2, 0] - xi0
+                    ly = xs[m2, 1] - xi1
+                    lz = xs[m2, 2] - xi2
+                    rc = ri + xs[m2, 3]
+                    if lx * lx + ly * ly + lz * lz < rc * rc and gi != gs[m2]:
+                        i = members[m]
+                        j = members[m2]
                         w = r0 + found
                         if w < r1:
                             if i < j:
@@ -228,6 +229,17 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
     for i in range(n):
         members[fill[bin_of[i]]] = i
         fill[bin_of[i]] += 1
+    # the candidates' centres, radii and groups in bin order: the search reads them as
+    # streams instead of gathering particle rows
+    xs = np.empty((n, 4))
+    gs = np.empty(n, np.int64)
+    for m in range(n):
+        i = members[m]
+        xs[m, 0] = pdat[i, 0]
+        xs[m, 1] = pdat[i, 1]
+        xs[m, 2] = pdat[i, 2]
+        xs[m, 3] = pdat[i, PR]
+        gs[m] = grp[i]
     # half shell: every pair of bins is visited once (13 forward neighbours in 3D, 4 in
     # 2D, plus the bin itself), so each pair of particles is tested once
     offs = np.zeros((14, 3), np.int64)
@@ -258,8 +270,8 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
     raw = np.empty((rcap, 3), np.int32)
     found = np.zeros(nch, np.int64)
     for c in prange(nch):
-        found[c] = _search_bins(blo[c], blo[c + 1], nb, offs, noff, cnt, members, pdat, grp,
-                                h, skin, raw, seg[c], seg[c + 1])
+        found[c] = _search_bins(blo[c], blo[c + 1], nb, offs, noff, cnt, members, xs, gs, h,
+                                skin, raw, seg[c], seg[c + 1])
     total = 0
     fits = True
     for c in range(nch):
@@ -270,7 +282,7 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
         return total
     if not fits:
         # one chunk found more than its share: search again in one sweep (same order)
-        _search_bins(0, nbins, nb, offs, noff, cnt, members, pdat, grp, h, skin, raw, 0, rcap)
+        _search_bins(0, nbins, nb, offs, noff, cnt, members, xs, gs, h, skin, raw, 0, rcap)
         seg[0] = 0
         found[0] = total
         for c in range(1, nch):
