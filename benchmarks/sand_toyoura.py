@@ -3,6 +3,7 @@
 Ishihara (1996), and the undrained tests the paper simulates.
 
     python benchmarks/sand_toyoura.py [--json] [--plot DIR] [--n-steps 300]
+                                      [--integrator explicit|cutting_plane]
 
 Drained TC (sigma_3 constant) to 30 % axial strain: phi_peak (model and data, degrees;
 the data are the peak sigma_1/sigma_3 of Verdugo & Ishihara as quoted in issue 10) and
@@ -11,6 +12,7 @@ p_min, q_end (kPa) and the driver status. Targets: |phi_peak model - data| <= 2 
 |psi_end| <= 0.03, every status 0.
 """
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -22,7 +24,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from constitutive import paths, run_path  # noqa: E402
 from constitutive.csl import friction_angle  # noqa: E402
-from constitutive.sand import TOYOURA  # noqa: E402
+from constitutive.sand import INTEGRATORS, TOYOURA  # noqa: E402
 
 # Verdugo & Ishihara (1996): sigma_3 (kPa), e0, peak sigma_1/sigma_3
 DRAINED = [(500, 0.810, 3.347), (500, 0.886, 3.157), (500, 0.960, 3.073),
@@ -124,10 +126,13 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--plot", default=None, help="folder for the PNG figures")
     ap.add_argument("--n-steps", type=int, default=300)
+    ap.add_argument("--integrator", default="explicit", choices=INTEGRATORS)
     a = ap.parse_args(argv)
-    m = TOYOURA
+    m = dataclasses.replace(TOYOURA, integrator=a.integrator)
     t0 = time.perf_counter()
+    c0 = time.process_time()
     out = {"model": "Dafalias & Manzari (2004), Toyoura Table 1", "p_a_kPa": m.p_a / 1e3,
+           "integrator": a.integrator, "n_steps": a.n_steps,
            "axial_strain": STRAIN, "drained": [], "undrained": []}
     dr, ud = [], []
     for s3, e0, Rd in DRAINED:
@@ -162,6 +167,7 @@ def main(argv=None):
                                "statuses": sorted(set(cyc[2])),
                                "finite": bool(np.all(np.isfinite(cyc[0])))}
     out["wall_s"] = round(time.perf_counter() - t0, 1)
+    out["cpu_s"] = round(time.process_time() - c0, 1)
     if a.plot:
         plot(dr, ud, a.plot, m, cyc)
     if a.json:

@@ -735,10 +735,13 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent, sec):
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _finite(x):
+    # x * 0 is 0 for a finite x and NaN for inf or NaN (no nnan/ninf in _FM, so it is
+    # not folded away): one test of a branch-free, vectorisable sum instead of a branch
+    # per component
+    s = 0.0
     for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
-            return False
-    return True
+        s += x[i] * 0.0
+    return s == 0.0
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")

@@ -56,7 +56,7 @@ SQ6 = math.sqrt(6.0)
 C3C = 3.0 * math.sqrt(1.5)
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _dd(a, i, b, j):
     """Double contraction a:b of two symmetric tensors stored as Voigt tensor components
     starting at a[i], b[j]."""
@@ -64,7 +64,7 @@ def _dd(a, i, b, j):
             + 2.0 * (a[i + 3] * b[j + 3] + a[i + 4] * b[j + 4] + a[i + 5] * b[j + 5]))
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _sq(n, k):
     """(n.n)_k, the k-th Voigt component of the square of a symmetric tensor n."""
     if k == 0:
@@ -80,7 +80,7 @@ def _sq(n, k):
     return n[3] * n[4] + n[1] * n[5] + n[5] * n[2]
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def moduli(p, e, pr):
     """Hypoelastic moduli (Pa): G = G0 p_a (2.97 - e)^2/(1 + e) (p/p_a)^(1/2),
     K = 2(1 + nu)/(3(1 - 2 nu)) G (Dafalias & Manzari 2004), p floored at p_min."""
@@ -91,7 +91,7 @@ def moduli(p, e, pr):
     return G, 2.0 * (1.0 + nu) / (3.0 * (1.0 - 2.0 * nu)) * G
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def fcone(y, pr):
     """Normalised yield function f/p = ||r - alpha|| - sqrt(2/3) m, r = s/p (stress-ratio
     units, 0 on the cone, < 0 inside); 1.0 for p <= 0."""
@@ -122,7 +122,7 @@ def _elastic_rate(y, de, G, K, dy):
     dy[Y_E] = -(1.0 + y[Y_E]) * dev
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def _plastic(y, ain, pr, w):
     """Everything of the plastic rate equations at state y that does not depend on the
     strain increment, written into the work vector w:
@@ -233,7 +233,7 @@ def _loading(w, de):
     return num, den
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def _plastic_rate(y, w, de, L, pr, dy):
     """Rates for a plastic increment with loading index L > 0 (w from :func:`_plastic`):
     d eps^p = L (R' + D/3 I); d sigma = E:(d eps - d eps^p); d alpha = L 2/3 h
@@ -357,7 +357,7 @@ def _intersect(y, de, pr, tmp, unloading):
     return al
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def _pack(sig, sv, y, ain):
     for i in range(6):
         y[Y_SIG + i] = sig[i]
@@ -370,7 +370,7 @@ def _pack(sig, sv, y, ain):
     y[Y_EQ] = sv[T_EQP]
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def _tangent_w(w, D):
     """D <- E - (E:R)(df/dsigma:E)/(K_p + df/dsigma:E:R) with everything from the work
     vector w of :func:`_plastic` (E of w's G, K); E alone if the denominator is <= 0."""
@@ -625,24 +625,44 @@ def _integrate(sig, sv, de, pr, sig_out, sv_out, D):
 
 
 # ---------------------------------------------------------------- cutting plane
-@njit(cache=True, fastmath=_FM, error_model="numpy")
-def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0):
-    """One cutting-plane return (Ortiz & Simo 1986) over the strain increment ``de`` on
-    the packed state y (in place; garbage on failure). Elastic predictor with the moduli
-    at the mid-increment state (p from the start moduli, e the mean of start and end);
-    then, while |f| > tol, the consistency condition linearised at the current state,
-    f + df/dsigma:d sigma + df/dalpha:d alpha = 0 with d sigma = -dl E:R and
-    d alpha = dl 2/3 h (alpha^b - alpha) (the rates of :func:`_plastic_rate` with zero
-    strain), gives dl = p f/(K_p + 2G R':n - K D N) -- the denominator of the loading
-    index, no Jacobian; each correction moves sigma, alpha, z, F and eps^p with the flow
-    quantities of the current state. A load reversal is detected at the elastic trial
-    state ((alpha_n - alpha_in):n_trial < 0 -> alpha_in = alpha_n, as the explicit
-    scheme does at the start of a plastic substep). The return is rejected when the end
-    normal turns against the trial one (n:n_trial <= 0), the check OpenSees'
-    ManzariDafalias applies to its backward-Euler return.
-    Returns (status, corrections, plastic); w holds :func:`_plastic` of the end state
-    when plastic."""
-    pmin = pr[Q_PMIN]
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _line_root(y, dy, dl, tol, rc):
+    """The multiplier dl that puts y + dl dy on the cone: Newton on the scalar
+    F(dl) = ||s - p alpha|| - sqrt(2/3) m p along the line (s - p alpha is quadratic in
+    dl: a few dot products per iteration, no flow quantities), from the estimate ``dl``.
+    Returns (dl, found); not found where the line misses the cone (the normal turns
+    during the return) or the root is not positive."""
+    p = (y[0] + y[1] + y[2]) / 3.0
+    dp = (dy[0] + dy[1] + dy[2]) / 3.0
+    for k in range(8):
+        pc = p + dl * dp
+        xx = 0.0
+        xd = 0.0
+        for i in range(6):
+            c2 = 1.0 if i < 3 else 2.0
+            ai = y[Y_AL + i] + dl * dy[Y_AL + i]
+            xi = y[i] + dl * dy[i] - pc * ai
+            di = dy[i] - dp * ai - pc * dy[Y_AL + i]
+            if i < 3:
+                xi -= pc
+                di -= dp
+            xx += c2 * xi * xi
+            xd += c2 * xi * di
+        nx = math.sqrt(xx)
+        F = nx - rc * pc
+        if abs(F) <= 1e-2 * tol * pc:
+            return dl, dl > 0.0
+        dF = xd / nx - rc * dp
+        if not dF < 0.0:
+            return dl, False
+        dl -= F / dF
+    return dl, False
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _cp_predictor(y, de, pr):
+    """Elastic predictor on y in place, moduli at the mid-increment state (p from the
+    start moduli, e the mean of start and end); returns the end void ratio."""
     p0 = (y[0] + y[1] + y[2]) / 3.0
     e0 = y[Y_E]
     dev = de[0] + de[1] + de[2]
@@ -655,11 +675,53 @@ def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0):
     for i in range(3, 6):
         y[i] += G * de[i]
     y[Y_E] = e1
+    return e1
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0):
+    """One return over the strain increment ``de`` on the packed state y (in place;
+    garbage on failure): a cutting-plane algorithm (Ortiz & Simo 1986). Elastic
+    predictor with the moduli at the mid-increment state (p from the start moduli, e the
+    mean of start and end); then, while |f| > tol, the consistency condition linearised
+    at the current state, f + df/dsigma:d sigma + df/dalpha:d alpha = 0 with
+    d sigma = -dl E:R and d alpha = dl 2/3 h (alpha^b - alpha) (the rates of
+    :func:`_plastic_rate` with zero strain), gives dl = p f/(K_p + 2G R':n - K D N) --
+    the denominator of the loading index, no Jacobian; each correction moves sigma,
+    alpha, z, F and eps^p with the flow quantities of the current state.
+
+    props[Q_CPMID] = 1 (default) adds two things: (i) a midpoint predictor -- the first
+    return uses the flow quantities at the state half-way along the plain first
+    correction (second order; the plain first correction, all of it with the trial
+    state's hardening, is first order), its multiplier first from the consistency
+    condition linearised at the trial state with the midpoint's rates; (ii) every
+    correction goes to the exact root of f along its line (:func:`_line_root`) where the
+    line meets the cone. The first-order step against the midpoint one is a local error
+    estimate: above props[Q_CPETOL] (relative to the trial stress) the step returns
+    SPLIT and the caller subdivides.
+
+    A load reversal is detected at the elastic trial state ((alpha_n - alpha_in):n_trial
+    < 0 -> alpha_in = alpha_n, as the explicit scheme does at the start of a plastic
+    substep). The return is rejected when the end normal turns against the trial one
+    (n:n_trial <= 0), the check OpenSees' ManzariDafalias applies to its backward-Euler
+    return. Returns (status, corrections, plastic); w holds :func:`_plastic` of the end
+    state when plastic."""
+    e1 = _cp_predictor(y, de, pr)
+    pmin = pr[Q_PMIN]
     p = (y[0] + y[1] + y[2]) / 3.0
     if not p > pmin:
         return LIQUEFIED, 0, False
     if fcone(y, pr) <= pr[Q_FTOL]:
         return OK, 0, False
+    return _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0)
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0):
+    """The plastic part of :func:`_cp_step` from the elastic trial state y (outside the
+    cone), void ratio e1 at the end of the increment."""
+    pmin = pr[Q_PMIN]
+    p = (y[0] + y[1] + y[2]) / 3.0
     if not _plastic(y, ain, pr, w):
         return NO_CONVERGENCE, 0, False
     if w[25] < 0.0:
@@ -671,14 +733,11 @@ def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0):
     tol = pr[Q_CPTOL]
     rc = SQ23 * pr[Q_MCONE]
     maxit = int(pr[Q_CPIT])
+    mid = pr[Q_CPMID] != 0.0
     f = w[28] - rc
     den = w[20] + 2.0 * w[22] * w[26] - w[23] * w[18] * w[19]
-    if pr[Q_CPMID] != 0.0 and f > tol and den > 0.0:
-        # midpoint predictor: the first return uses the flow quantities at the state
-        # half-way along the trial one (second order where the plain first correction,
-        # all of it with the trial state's hardening, is first order); its multiplier
-        # from the consistency condition linearised at the trial state with the
-        # midpoint's rates
+    nit = 0
+    if mid and f > tol and den > 0.0:
         _plastic_rate(y, w, zero, 0.5 * p * f / den, pr, dy)
         for i in range(NY):
             ym[i] = y[i] + dy[i]
@@ -694,43 +753,10 @@ def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0):
             den1 = (2.0 * wm[22] * rn - w[19] * wm[23] * wm[18]
                     + p * 2.0 / 3.0 * wm[21] * ab_n)
             if den1 > 0.0:
-                # the multiplier that puts y_trial + dl r_m exactly on the cone: Newton
-                # on the scalar F(dl) = ||s - p alpha|| - sqrt(2/3) m p along that line
-                # (s - p alpha is quadratic in dl; a few dot products per iteration)
                 _plastic_rate(ym, wm, zero, 1.0, pr, dy)
-                dl1 = p * f / den1
-                dl = dl1
-                dp = (dy[0] + dy[1] + dy[2]) / 3.0
-                done = False
-                for k in range(8):
-                    pc = p + dl * dp
-                    xx = 0.0
-                    xd = 0.0
-                    for i in range(6):
-                        c2 = 1.0 if i < 3 else 2.0
-                        ai = y[Y_AL + i] + dl * dy[Y_AL + i]
-                        xi = y[i] + dl * dy[i] - pc * ai
-                        di = dy[i] - dp * ai - pc * dy[Y_AL + i]
-                        if i < 3:
-                            xi -= pc
-                            di -= dp
-                        xx += c2 * xi * xi
-                        xd += c2 * xi * di
-                    nx = math.sqrt(xx)
-                    F = nx - rc * pc
-                    if abs(F) <= 1e-2 * tol * pc:
-                        done = True
-                        break
-                    dF = xd / nx - rc * dp
-                    if not dF < 0.0:
-                        break
-                    dl -= F / dF
-                if not (done and dl > 0.0):
-                    # the line misses the cone (n turns during the return): the linear
-                    # estimate, and the cutting-plane corrections below finish the return
-                    dl = dl1
-                # local error estimate of the first-order return (trial-state rates)
-                # against this one, relative to the trial stress: too large -> split
+                dl, found = _line_root(y, dy, p * f / den1, tol, rc)
+                if not found:
+                    dl = p * f / den1
                 es = 0.0
                 ns = 0.0
                 for i in range(6):
@@ -738,78 +764,127 @@ def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0):
                     es += c2 * (s0[i] - dl * dy[i]) ** 2
                     ns += c2 * y[i] * y[i]
                 if es > pr[Q_CPETOL] ** 2 * ns:
-                    return SPLIT, 0, True
+                    return SPLIT, 1, True
                 for i in range(NY):
                     y[i] += dl * dy[i]
                 y[Y_E] = e1
+                nit = 1
                 p = (y[0] + y[1] + y[2]) / 3.0
                 if not p > pmin:
-                    return LIQUEFIED, 1, True
+                    return LIQUEFIED, nit, True
                 if not _plastic(y, ain, pr, w):
-                    return NO_CONVERGENCE, 1, True
-    for it in range(maxit + 1):
+                    return NO_CONVERGENCE, nit, True
+    while True:
         f = w[28] - rc
         if abs(f) <= tol:
             if _dd(w, 0, ntr, 0) <= 0.0:
-                return NO_CONVERGENCE, it, True
-            return OK, it, True
-        if it == maxit:
-            break
+                return NO_CONVERGENCE, nit, True
+            return OK, nit, True
+        if nit >= maxit:
+            return NO_CONVERGENCE, nit, True
         den = w[20] + 2.0 * w[22] * w[26] - w[23] * w[18] * w[19]
         if not den > 0.0:
-            return NO_CONVERGENCE, it, True
-        _plastic_rate(y, w, zero, p * f / den, pr, dy)
+            return NO_CONVERGENCE, nit, True
+        dl = p * f / den
+        _plastic_rate(y, w, zero, 1.0, pr, dy)
+        if mid:
+            dl, found = _line_root(y, dy, dl, tol, rc)
+            if not found:
+                dl = p * f / den
         for i in range(NY):
-            y[i] += dy[i]
+            y[i] += dl * dy[i]
+        y[Y_E] = e1
+        nit += 1
         p = (y[0] + y[1] + y[2]) / 3.0
         if not p > pmin:
-            return LIQUEFIED, it, True
+            return LIQUEFIED, nit, True
         if not _plastic(y, ain, pr, w):
-            return NO_CONVERGENCE, it, True
-    return NO_CONVERGENCE, maxit, True
+            return NO_CONVERGENCE, nit, True
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _cp_split(sig, sv, de, pr, y, ain, w, dy, zero, ntr, dd, ym, wm, s0):
+    """The increment in 2, 4, ... 2^props[Q_CPSPLIT] equal parts, each a
+    :func:`_cp_step`, from the packed start state; returns (status, corrections of all
+    parts, plastic)."""
+    st = NO_CONVERGENCE
+    for level in range(1, int(pr[Q_CPSPLIT]) + 1):
+        nsub = 2 ** level
+        for i in range(6):
+            dd[i] = de[i] / nsub
+        _pack(sig, sv, y, ain)
+        nit = 0
+        plastic = False
+        for k in range(nsub):
+            st, nk, plastic = _cp_step(y, ain, dd, pr, w, dy, zero, ntr, ym, wm, s0)
+            nit += nk
+            if st != OK:
+                break
+        if st == OK:
+            return OK, nit, plastic
+    return (NO_CONVERGENCE if st == SPLIT else st), 0, False
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, y, ain, w, dy, zero, ntr, dd, ym, wm,
                   s0):
     """The cutting-plane update of one point: the whole increment in one return, and
     where that fails (no convergence in props[Q_CPIT] corrections, the end normal turned,
-    p at p_min) the increment in 2, 4, ... 2^props[Q_CPSPLIT] equal parts, as the
-    Cam-clay implicit update does; statev ``iterations`` = the corrections of all parts.
-    Status NO_CONVERGENCE (or LIQUEFIED when the last failure had p at p_min) if even the
-    finest subdivision fails; a failed point keeps its input state. The tangent is the
-    continuum one at the end state (w of the converged return: no extra evaluation)."""
+    p at p_min, the local error estimate above props[Q_CPETOL]) the increment in 2, 4,
+    ... 2^props[Q_CPSPLIT] equal parts, as the Cam-clay implicit update does; statev
+    ``iterations`` = the corrections of all parts. Status NO_CONVERGENCE (or LIQUEFIED
+    when the last failure had p at p_min) if even the finest subdivision fails; a failed
+    point keeps its input state. The tangent is the continuum one at the end state (w of
+    the converged return: no extra evaluation). The elastic path stays in this small
+    function and the plastic one is called only when needed: Numba initialises the
+    locals of a function at every call, and the return's would cost an elastic update
+    more than its own work."""
+    if not (_finite(sig) and _finite(sv) and _finite(de)):
+        _keep(sig, sv, sig_out, sv_out)
+        return BAD_INPUT
+    if (sig[0] + sig[1] + sig[2]) / 3.0 <= pr[Q_PMIN]:
+        _keep(sig, sv, sig_out, sv_out)
+        return LIQUEFIED
+    _pack(sig, sv, y, ain)
+    e1 = _cp_predictor(y, de, pr)
+    nit = 0
+    plastic = False
+    st = OK
+    if not (y[0] + y[1] + y[2]) > 3.0 * pr[Q_PMIN]:
+        st = LIQUEFIED
+    elif fcone(y, pr) > pr[Q_FTOL]:
+        st, nit, plastic = _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0)
+    if st != OK:
+        st, nit, plastic = _cp_split(sig, sv, de, pr, y, ain, w, dy, zero, ntr, dd, ym, wm,
+                                     s0)
+        if st != OK:
+            _keep(sig, sv, sig_out, sv_out)
+            return st
+    if not _finite(y):
+        _keep(sig, sv, sig_out, sv_out)
+        return NO_CONVERGENCE
+    _cp_out(y, ain, nit, plastic, sig_out, sv_out)
+    if plastic:
+        _tangent_w(w, D)
+    else:
+        G, K = moduli((y[0] + y[1] + y[2]) / 3.0, y[Y_E], pr)
+        _iso_tangent(D, K, G, 1.0)
+    return OK
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _keep(sig, sv, sig_out, sv_out):
+    """A failed point keeps its input state."""
     for i in range(6):
         sig_out[i] = sig[i]
     for i in range(sv.shape[0]):
         sv_out[i] = sv[i]
-    if not (_finite(sig) and _finite(sv) and _finite(de)):
-        return BAD_INPUT
-    if (sig[0] + sig[1] + sig[2]) / 3.0 <= pr[Q_PMIN]:
-        return LIQUEFIED
-    _pack(sig, sv, y, ain)
-    st, nit, plastic = _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0)
-    if st != OK:
-        ok = False
-        for level in range(1, int(pr[Q_CPSPLIT]) + 1):
-            nsub = 2 ** level
-            for i in range(6):
-                dd[i] = de[i] / nsub
-            _pack(sig, sv, y, ain)
-            ok = True
-            nit = 0
-            for k in range(nsub):
-                st, nk, plastic = _cp_step(y, ain, dd, pr, w, dy, zero, ntr, ym, wm, s0)
-                nit += nk
-                if st != OK:
-                    ok = False
-                    break
-            if ok:
-                break
-        if not ok:
-            return NO_CONVERGENCE if st == SPLIT else st
-    if not _finite(y):
-        return NO_CONVERGENCE
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _cp_out(y, ain, nit, plastic, sig_out, sv_out):
+    """Every statev entry from the packed end state (e = (1 + e_n) exp(-d eps_v) - 1,
+    set by the predictor of each part)."""
     for i in range(6):
         sig_out[i] = y[Y_SIG + i]
         sv_out[T_ALPHA + i] = y[Y_AL + i]
@@ -817,17 +892,11 @@ def _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, y, ain, w, dy, zero, ntr,
         sv_out[T_F + i] = y[Y_F + i]
         sv_out[T_EPS_P + i] = y[Y_EP + i]
         sv_out[T_AIN + i] = ain[i]
-    sv_out[T_E] = (1.0 + sv[T_E]) * math.exp(-(de[0] + de[1] + de[2])) - 1.0
+    sv_out[T_E] = y[Y_E]
     sv_out[T_EVP] = y[Y_EP] + y[Y_EP + 1] + y[Y_EP + 2]
     sv_out[T_EQP] = y[Y_EQ]
     sv_out[T_NIT] = nit
     sv_out[T_PLASTIC] = 1.0 if plastic else 0.0
-    if plastic:
-        _tangent_w(w, D)
-    else:
-        G, K = moduli((y[0] + y[1] + y[2]) / 3.0, y[Y_E], pr)
-        _iso_tangent(D, K, G, 1.0)
-    return OK
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
