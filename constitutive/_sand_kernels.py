@@ -80,7 +80,7 @@ def _sq(n, k):
     return n[3] * n[4] + n[1] * n[5] + n[5] * n[2]
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def moduli(p, e, pr):
     """Hypoelastic moduli (Pa): G = G0 p_a (2.97 - e)^2/(1 + e) (p/p_a)^(1/2),
     K = 2(1 + nu)/(3(1 - 2 nu)) G (Dafalias & Manzari 2004), p floored at p_min."""
@@ -91,7 +91,7 @@ def moduli(p, e, pr):
     return G, 2.0 * (1.0 + nu) / (3.0 * (1.0 - 2.0 * nu)) * G
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def fcone(y, pr):
     """Normalised yield function f/p = ||r - alpha|| - sqrt(2/3) m, r = s/p (stress-ratio
     units, 0 on the cone, < 0 inside); 1.0 for p <= 0."""
@@ -357,7 +357,7 @@ def _intersect(y, de, pr, tmp, unloading):
     return al
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _pack(sig, sv, y, ain):
     for i in range(6):
         y[Y_SIG + i] = sig[i]
@@ -380,12 +380,12 @@ def _tangent_w(w, D):
     if not den > 0.0:
         return
     Dv = w[18]
-    N = w[19]
+    NK = w[19] * K
+    iden = 1.0 / den
     for i in range(6):
-        er = (K * Dv if i < 3 else 0.0) + 2.0 * G * w[6 + i]
+        er = ((K * Dv if i < 3 else 0.0) + 2.0 * G * w[6 + i]) * iden
         for j in range(6):
-            fe = 2.0 * G * w[j] - (N * K if j < 3 else 0.0)
-            D[i, j] -= er * fe / den
+            D[i, j] -= er * (2.0 * G * w[j] - (NK if j < 3 else 0.0))
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
@@ -659,7 +659,7 @@ def _line_root(y, dy, dl, tol, rc):
     return dl, False
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _cp_predictor(y, de, pr):
     """Elastic predictor on y in place, moduli at the mid-increment state (p from the
     start moduli, e the mean of start and end); returns the end void ratio."""
@@ -676,6 +676,17 @@ def _cp_predictor(y, de, pr):
         y[i] += G * de[i]
     y[Y_E] = e1
     return e1
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
+def _same_side(y, ntr):
+    """(s - p alpha):n_trial > 0: the end normal has not turned against the trial one."""
+    p = (y[0] + y[1] + y[2]) / 3.0
+    xn = 0.0
+    for i in range(6):
+        xn += ((1.0 if i < 3 else 2.0) * (y[i] - (p if i < 3 else 0.0) - p * y[Y_AL + i])
+               * ntr[i])
+    return xn > 0.0
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
@@ -772,6 +783,15 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0):
                 p = (y[0] + y[1] + y[2]) / 3.0
                 if not p > pmin:
                     return LIQUEFIED, nit, True
+                if found:
+                    # on the cone by construction: no evaluation at the end state; the
+                    # tangent is the continuum one of the midpoint state, whose flow
+                    # quantities made the step (the same small-increment limit)
+                    if not _same_side(y, ntr):
+                        return NO_CONVERGENCE, nit, True
+                    for i in range(NW):
+                        w[i] = wm[i]
+                    return OK, nit, True
                 if not _plastic(y, ain, pr, w):
                     return NO_CONVERGENCE, nit, True
     while True:
@@ -787,6 +807,7 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0):
             return NO_CONVERGENCE, nit, True
         dl = p * f / den
         _plastic_rate(y, w, zero, 1.0, pr, dy)
+        found = False
         if mid:
             dl, found = _line_root(y, dy, dl, tol, rc)
             if not found:
@@ -798,6 +819,9 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0):
         p = (y[0] + y[1] + y[2]) / 3.0
         if not p > pmin:
             return LIQUEFIED, nit, True
+        if found:
+            # on the cone by construction (w: the state whose rates made the step)
+            return (OK if _same_side(y, ntr) else NO_CONVERGENCE), nit, True
         if not _plastic(y, ain, pr, w):
             return NO_CONVERGENCE, nit, True
 
@@ -881,7 +905,7 @@ def _keep(sig, sv, sig_out, sv_out):
         sv_out[i] = sv[i]
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _cp_out(y, ain, nit, plastic, sig_out, sv_out):
     """Every statev entry from the packed end state (e = (1 + e_n) exp(-d eps_v) - 1,
     set by the predictor of each part)."""
