@@ -626,18 +626,24 @@ def _integrate(sig, sv, de, pr, sig_out, sv_out, D):
 
 # ---------------------------------------------------------------- cutting plane
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
-def _line_root(y, dy, dl, tol, rc):
+def _line_root(y, dy, dl, tol, rc, ntr):
     """The multiplier dl that puts y + dl dy on the cone: Newton on the scalar
     F(dl) = ||s - p alpha|| - sqrt(2/3) m p along the line (s - p alpha is quadratic in
     dl: a few dot products per iteration, no flow quantities), from the estimate ``dl``.
-    Returns (dl, found); not found where the line misses the cone (the normal turns
-    during the return) or the root is not positive."""
+    Returns (dl, found). Not found where the line misses the cone (the normal turns
+    during the return); then dl is the iterate nearest to the cone on the near side of
+    the cone axis ((s - p alpha):n_trial > 0; the quadratic's second root lies beyond
+    the axis), or the estimate if none was, for the corrections that follow."""
     p = (y[0] + y[1] + y[2]) / 3.0
     dp = (dy[0] + dy[1] + dy[2]) / 3.0
+    dl0 = dl
+    best = dl0
+    fbest = math.inf
     for k in range(8):
         pc = p + dl * dp
         xx = 0.0
         xd = 0.0
+        xn = 0.0
         for i in range(6):
             c2 = 1.0 if i < 3 else 2.0
             ai = y[Y_AL + i] + dl * dy[Y_AL + i]
@@ -648,15 +654,20 @@ def _line_root(y, dy, dl, tol, rc):
                 di -= dp
             xx += c2 * xi * xi
             xd += c2 * xi * di
+            xn += c2 * xi * ntr[i]
         nx = math.sqrt(xx)
         F = nx - rc * pc
-        if abs(F) <= 1e-2 * tol * pc:
-            return dl, dl > 0.0
+        near = xn > 0.0 and dl > 0.0
+        if near and abs(F) <= 1e-2 * tol * pc:
+            return dl, True
+        if near and abs(F) < fbest:
+            fbest = abs(F)
+            best = dl
         dF = xd / nx - rc * dp
         if not dF < 0.0:
-            return dl, False
+            break
         dl -= F / dF
-    return dl, False
+    return best, False
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
@@ -690,7 +701,7 @@ def _same_side(y, ntr):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
-def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0):
+def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0, can_split):
     """One return over the strain increment ``de`` on the packed state y (in place;
     garbage on failure): a cutting-plane algorithm (Ortiz & Simo 1986). Elastic
     predictor with the moduli at the mid-increment state (p from the start moduli, e the
@@ -709,7 +720,9 @@ def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0):
     correction goes to the exact root of f along its line (:func:`_line_root`) where the
     line meets the cone. The first-order step against the midpoint one is a local error
     estimate: above props[Q_CPETOL] (relative to the trial stress) the step returns
-    SPLIT and the caller subdivides.
+    SPLIT and the caller subdivides (``can_split``; at the finest subdivision the
+    estimate is not applied: where principal axes rotate, the trial normal is far from
+    the end one at any step size and the estimate overstates the midpoint step's error).
 
     A load reversal is detected at the elastic trial state ((alpha_n - alpha_in):n_trial
     < 0 -> alpha_in = alpha_n, as the explicit scheme does at the start of a plastic
@@ -724,11 +737,11 @@ def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0):
         return LIQUEFIED, 0, False
     if fcone(y, pr) <= pr[Q_FTOL]:
         return OK, 0, False
-    return _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0)
+    return _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split)
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
-def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0):
+def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split):
     """The plastic part of :func:`_cp_step` from the elastic trial state y (outside the
     cone), void ratio e1 at the end of the increment."""
     pmin = pr[Q_PMIN]
@@ -765,16 +778,14 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0):
                     + p * 2.0 / 3.0 * wm[21] * ab_n)
             if den1 > 0.0:
                 _plastic_rate(ym, wm, zero, 1.0, pr, dy)
-                dl, found = _line_root(y, dy, p * f / den1, tol, rc)
-                if not found:
-                    dl = p * f / den1
+                dl, found = _line_root(y, dy, p * f / den1, tol, rc, ntr)
                 es = 0.0
                 ns = 0.0
                 for i in range(6):
                     c2 = 1.0 if i < 3 else 2.0
                     es += c2 * (s0[i] - dl * dy[i]) ** 2
                     ns += c2 * y[i] * y[i]
-                if es > pr[Q_CPETOL] ** 2 * ns:
+                if can_split and es > pr[Q_CPETOL] ** 2 * ns:
                     return SPLIT, 1, True
                 for i in range(NY):
                     y[i] += dl * dy[i]
@@ -809,9 +820,7 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0):
         _plastic_rate(y, w, zero, 1.0, pr, dy)
         found = False
         if mid:
-            dl, found = _line_root(y, dy, dl, tol, rc)
-            if not found:
-                dl = p * f / den
+            dl, found = _line_root(y, dy, dl, tol, rc, ntr)
         for i in range(NY):
             y[i] += dl * dy[i]
         y[Y_E] = e1
@@ -832,7 +841,8 @@ def _cp_split(sig, sv, de, pr, y, ain, w, dy, zero, ntr, dd, ym, wm, s0):
     :func:`_cp_step`, from the packed start state; returns (status, corrections of all
     parts, plastic)."""
     st = NO_CONVERGENCE
-    for level in range(1, int(pr[Q_CPSPLIT]) + 1):
+    nmax = int(pr[Q_CPSPLIT])
+    for level in range(1, nmax + 1):
         nsub = 2 ** level
         for i in range(6):
             dd[i] = de[i] / nsub
@@ -840,7 +850,8 @@ def _cp_split(sig, sv, de, pr, y, ain, w, dy, zero, ntr, dd, ym, wm, s0):
         nit = 0
         plastic = False
         for k in range(nsub):
-            st, nk, plastic = _cp_step(y, ain, dd, pr, w, dy, zero, ntr, ym, wm, s0)
+            st, nk, plastic = _cp_step(y, ain, dd, pr, w, dy, zero, ntr, ym, wm, s0,
+                                       level < nmax)
             nit += nk
             if st != OK:
                 break
@@ -877,13 +888,14 @@ def _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, y, ain, w, dy, zero, ntr,
     if not (y[0] + y[1] + y[2]) > 3.0 * pr[Q_PMIN]:
         st = LIQUEFIED
     elif fcone(y, pr) > pr[Q_FTOL]:
-        st, nit, plastic = _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0)
-    if st != OK:
+        st, nit, plastic = _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0,
+                                      pr[Q_CPSPLIT] > 0)
+    if st != OK and pr[Q_CPSPLIT] > 0:
         st, nit, plastic = _cp_split(sig, sv, de, pr, y, ain, w, dy, zero, ntr, dd, ym, wm,
                                      s0)
-        if st != OK:
-            _keep(sig, sv, sig_out, sv_out)
-            return st
+    if st != OK:
+        _keep(sig, sv, sig_out, sv_out)
+        return NO_CONVERGENCE if st == SPLIT else st
     if not _finite(y):
         _keep(sig, sv, sig_out, sv_out)
         return NO_CONVERGENCE
