@@ -170,6 +170,30 @@ def plot_angles(lines, png):
     fig.savefig(png, dpi=110)
 
 
+#: |ε| windows of ``strain_windows``: this issue's (the last third of 25 %), issue 11's (the
+#: last 15 % of 40 %: ``calibration.dem_inverse.seed002_forward``) and the end
+WINDOWS = ((0.17, 0.25), (0.25, 0.40), (0.33, 0.40))
+
+
+def strain_windows(lines, strain: float = 0.4):
+    """For the AC/AE runs to ``strain``: the mean η over each of ``WINDOWS`` from their
+    records — whether η has settled by the scenes' standard end (25 %), and what issue 11's
+    calibration window (the last 15 % of 40 %) reads on the same run."""
+    res = []
+    for r in lines:
+        if r["scene"] == "ss" or r.get("strain_target") != strain:
+            continue
+        e = np.array([x["strain"] for x in r["rows"]])
+        h = np.array([x["eta"] for x in r["rows"]])
+        res.append({"scene": r["scene"], "model": r["model"], "p0": r["p0"],
+                    "mu_prep": r["mu_prep"], "n": r["n_bodies_requested"], "seed": r["seed"],
+                    "e0": r["e0"], "eta_peak": float(h.max()),
+                    **{f"eta_{a:g}_{b:g}": float(h[(e >= a) & (e <= b)].mean())
+                       for a, b in WINDOWS},
+                    "ev_end": r["rows"][-1]["ev"]})
+    return res
+
+
 #: the size-convergence series: (scene, p0, μ_prep) of the scenes run at several sizes
 SIZE_SCENES = (("ac", 100e3, 0.1), ("ae", 100e3, 0.1), ("ss", 400e3, 0.5))
 
@@ -267,6 +291,8 @@ def main(argv=None):
         print(json.dumps({"rolling_match": c}) if args.json else c)
     for c in size_convergence(every):
         print(json.dumps({"size": c}) if args.json else c)
+    for c in strain_windows(lines):
+        print(json.dumps({"windows": c}) if args.json else c)
 
 
 if __name__ == "__main__":
