@@ -689,6 +689,24 @@ def _cp_predictor(y, de, pr):
     return e1
 
 
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _advance(y, out, dy, dl, wr, pr):
+    """out = y + dl dy (dy: rates per unit multiplier of the state whose flow quantities
+    are wr), except the two relaxations, integrated exactly for the step with n, D
+    fixed: the fabric-dilatancy tensor z -> -z_max n at the rate c_z <-d eps_v^p>
+    (c_z = 600 for Toyoura: c_z |d eps_v^p| is ~0.6 at a 1e-3 step, where a linear step
+    errs by several per cent per increment), and the fabric F -> n at the rate c_F dl.
+    ``out`` may be ``y``."""
+    for i in range(NY):
+        out[i] = y[i] + dl * dy[i]
+    ez = math.exp(-pr[Q_CZ] * max(-dl * wr[18], 0.0))
+    zm = pr[Q_ZMAX]
+    eF = math.exp(-pr[Q_CF] * dl)
+    for i in range(6):
+        out[Y_Z + i] = -zm * wr[i] + (y[Y_Z + i] + zm * wr[i]) * ez
+        out[Y_F + i] = wr[i] + (y[Y_F + i] - wr[i]) * eF
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _same_side(y, ntr):
     """(s - p alpha):n_trial > 0: the end normal has not turned against the trial one."""
@@ -701,7 +719,7 @@ def _same_side(y, ntr):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
-def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0, can_split):
+def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
     """One return over the strain increment ``de`` on the packed state y (in place;
     garbage on failure): a cutting-plane algorithm (Ortiz & Simo 1986). Elastic
     predictor with the moduli at the mid-increment state (p from the start moduli, e the
@@ -737,11 +755,11 @@ def _cp_step(y, ain, de, pr, w, dy, zero, ntr, ym, wm, s0, can_split):
         return LIQUEFIED, 0, False
     if fcone(y, pr) <= pr[Q_FTOL]:
         return OK, 0, False
-    return _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split)
+    return _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid)
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
-def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split):
+def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
     """The plastic part of :func:`_cp_step` from the elastic trial state y (outside the
     cone), void ratio e1 at the end of the increment."""
     pmin = pr[Q_PMIN]
@@ -757,16 +775,15 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split):
     tol = pr[Q_CPTOL]
     rc = SQ23 * pr[Q_MCONE]
     maxit = int(pr[Q_CPIT])
-    mid = pr[Q_CPMID] != 0.0
     f = w[28] - rc
     den = w[20] + 2.0 * w[22] * w[26] - w[23] * w[18] * w[19]
     nit = 0
     if mid and f > tol and den > 0.0:
-        _plastic_rate(y, w, zero, 0.5 * p * f / den, pr, dy)
-        for i in range(NY):
-            ym[i] = y[i] + dy[i]
+        _plastic_rate(y, w, zero, 1.0, pr, dy)
+        dl0 = p * f / den
+        _advance(y, ym, dy, 0.5 * dl0, w, pr)
         for i in range(6):
-            s0[i] = 2.0 * dy[i]
+            s0[i] = dl0 * dy[i]
         if (ym[0] + ym[1] + ym[2]) > 3.0 * pmin and _plastic(ym, ain, pr, wm):
             ab_n = 0.0
             rn = 0.0
@@ -787,8 +804,7 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split):
                     ns += c2 * y[i] * y[i]
                 if can_split and es > pr[Q_CPETOL] ** 2 * ns:
                     return SPLIT, 1, True
-                for i in range(NY):
-                    y[i] += dl * dy[i]
+                _advance(y, y, dy, dl, wm, pr)
                 y[Y_E] = e1
                 nit = 1
                 p = (y[0] + y[1] + y[2]) / 3.0
@@ -821,8 +837,7 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split):
         found = False
         if mid:
             dl, found = _line_root(y, dy, dl, tol, rc, ntr)
-        for i in range(NY):
-            y[i] += dl * dy[i]
+        _advance(y, y, dy, dl, w, pr)
         y[Y_E] = e1
         nit += 1
         p = (y[0] + y[1] + y[2]) / 3.0
@@ -836,7 +851,7 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
-def _cp_split(sig, sv, de, pr, y, ain, w, dy, zero, ntr, dd, ym, wm, s0):
+def _cp_split(sig, sv, de, pr, y, ain, w, dy, zero, ntr, dd, ym, wm, s0, mid):
     """The increment in 2, 4, ... 2^props[Q_CPSPLIT] equal parts, each a
     :func:`_cp_step`, from the packed start state; returns (status, corrections of all
     parts, plastic)."""
@@ -851,7 +866,7 @@ def _cp_split(sig, sv, de, pr, y, ain, w, dy, zero, ntr, dd, ym, wm, s0):
         plastic = False
         for k in range(nsub):
             st, nk, plastic = _cp_step(y, ain, dd, pr, w, dy, zero, ntr, ym, wm, s0,
-                                       level < nmax)
+                                       level < nmax, mid)
             nit += nk
             if st != OK:
                 break
@@ -885,14 +900,29 @@ def _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, y, ain, w, dy, zero, ntr,
     nit = 0
     plastic = False
     st = OK
+    mid = pr[Q_CPMID] != 0.0
     if not (y[0] + y[1] + y[2]) > 3.0 * pr[Q_PMIN]:
         st = LIQUEFIED
     elif fcone(y, pr) > pr[Q_FTOL]:
         st, nit, plastic = _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0,
-                                      pr[Q_CPSPLIT] > 0)
+                                      pr[Q_CPSPLIT] > 0, mid)
     if st != OK and pr[Q_CPSPLIT] > 0:
         st, nit, plastic = _cp_split(sig, sv, de, pr, y, ain, w, dy, zero, ntr, dd, ym, wm,
-                                     s0)
+                                     s0, mid)
+        if st != OK and mid:
+            st_mid = st
+            # the plain return as the last resort (its corrections re-orient n at every
+            # step), whole and subdivided, flagged by a negative count
+            _pack(sig, sv, y, ain)
+            e1 = _cp_predictor(y, de, pr)
+            st, nit, plastic = _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0,
+                                          False, False)
+            if st != OK:
+                st, nit, plastic = _cp_split(sig, sv, de, pr, y, ain, w, dy, zero, ntr, dd,
+                                             ym, wm, s0, False)
+            if st != OK and st_mid == LIQUEFIED:
+                st = LIQUEFIED
+            nit = -max(nit, 1)
     if st != OK:
         _keep(sig, sv, sig_out, sv_out)
         return NO_CONVERGENCE if st == SPLIT else st
