@@ -1,7 +1,10 @@
 """Throughput of the constitutive kernels: updates per second for a batch of 100,000
 plastic points (tangent included), per integrator and model, on 1 and 2 threads; the
-Dafalias-Manzari sand model (explicit substepping; continuum tangent, and the algorithmic
-tangent by forward differences on one thread) on n/10 points.
+Dafalias-Manzari sand model on n/10 points: explicit substepping (continuum tangent, and
+the algorithmic tangent by forward differences on one thread) and the cutting-plane
+return (``integrator="cutting_plane"``, continuum tangent; key ``cutting_plane_sand_*``).
+Times are CPU times of this process (``time.process_time``, best of ``--repeat``), so
+that other load on a shared machine inflates them less; the load average is reported.
 
     python benchmarks/constitutive_speed.py [--json] [--n 100000] [--repeat 5]
 
@@ -9,6 +12,7 @@ The timed call is the kernel batch with preallocated outputs (what an FE code wo
 call); ``update_batch`` (the Python API with checks and copies) is reported separately.
 """
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -65,9 +69,9 @@ def timeit(fn, repeat):
     fn()
     best = np.inf
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.process_time() - t)
     return best
 
 
@@ -111,16 +115,25 @@ def main(argv=None):
         t = timeit(lambda: SK.sand_batch(sig, sv, de, pr, so, svo, D, st), a.repeat)
         out["updates_per_s"][f"explicit_sand_{th}t"] = round(sig.shape[0] / t)
     assert np.all(st == 0)
+    SK.sand_batch(sig, sv, de, pr, so, svo, D, st)
+    out["plastic_fraction"]["explicit_sand"] = float(svo[:, SK.T_PLASTIC].mean())
+    out["mean_iterations"]["explicit_sand"] = float(svo[:, SK.T_NIT].mean())
+    pc = dataclasses.replace(m, integrator="cutting_plane").props
+    for th in nthreads:
+        numba.set_num_threads(th)
+        t = timeit(lambda: SK.sand_batch(sig, sv, de, pc, so, svo, D, st), a.repeat)
+        out["updates_per_s"][f"cutting_plane_sand_{th}t"] = round(sig.shape[0] / t)
+    assert np.all(st == 0)
+    out["plastic_fraction"]["cutting_plane_sand"] = float(svo[:, SK.T_PLASTIC].mean())
+    out["mean_iterations"]["cutting_plane_sand"] = float(np.abs(svo[:, SK.T_NIT]).mean())
     pa = pr.copy()
     pa[SK.Q_TANG] = SK.TANGENT_ALGORITHMIC
     numba.set_num_threads(1)
     t = timeit(lambda: SK.sand_batch(sig, sv, de, pa, so, svo, D, st), a.repeat)
     out["updates_per_s"]["explicit_sand_algorithmic_tangent_1t"] = round(sig.shape[0] / t)
     assert np.all(st == 0)
-    SK.sand_batch(sig, sv, de, pr, so, svo, D, st)
-    out["plastic_fraction"]["explicit_sand"] = float(svo[:, SK.T_PLASTIC].mean())
-    out["mean_iterations"]["explicit_sand"] = float(svo[:, SK.T_NIT].mean())
     out["target_sand_per_core"] = 1e6
+    out["loadavg"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     numba.set_num_threads(max(nthreads))
     ups = out["updates_per_s"]
     out["target_implicit_per_core"] = 3e6
