@@ -10,6 +10,7 @@ line per scene and model, and the cheapest model within the scatter of the refer
 
     python benchmarks/clump_chart.py --json --png docs/img/clump_models.png
     python benchmarks/clump_chart.py --png-size docs/img/clump_size.png   # size convergence
+    python benchmarks/clump_chart.py --png-strain docs/img/clump_strain.png  # η(ε) to 40 %
 """
 from __future__ import annotations
 
@@ -20,6 +21,15 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+
+
+def _inrun(r) -> float:
+    """One run's own fluctuation of its answer: the spread of η over the last third of the
+    strain (AC/AE) or of α − β over γ ∈ [0.05, 0.15] (simple shear)."""
+    if r["scene"] == "ss":
+        return float(np.std([x["alpha"] - x["beta"] for x in r["rows"]
+                             if 0.05 <= x["strain"] <= 0.15]))
+    return float(r.get("M_scatter", float("nan")))
 
 
 def summarise(lines):
@@ -40,6 +50,7 @@ def summarise(lines):
             err = float(rs[0].get("M_scatter", float("nan")))
         out.append({"scene": scene, "model": model, "p0": p0, "mu_prep": mu_prep,
                     "n": n, "strain": strain, "seeds": len(rs), "values": val,
+                    "inrun": float(np.mean([_inrun(r) for r in rs])),
                     "value": float(np.mean(val)), "err": err,
                     "cpu_s": float(np.mean([r["shear_cpu_s"] for r in rs])),
                     "members_per_body": rs[0]["n_spheres"] / rs[0]["n_bodies"],
@@ -194,15 +205,50 @@ def strain_windows(lines, strain: float = 0.4):
     return res
 
 
+def plot_strain(lines, png, strain: float = 0.4, p0: float = 100e3, mu_prep: float = 0.1):
+    """η against |ε_11| of the AC and AE runs to ``strain`` (this issue's recipe), with the
+    windows of ``WINDOWS`` shaded: where the critical-state ratio of each model is read."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    runs = [r for r in lines if r["scene"] in ("ac", "ae") and r.get("strain_target") == strain
+            and r["p0"] == p0 and r.get("mu_prep") == mu_prep]
+    if not runs:
+        return
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), squeeze=False)
+    models = sorted({r["model"] for r in runs})
+    for ax, scene in zip(axes.ravel(), ("ac", "ae")):
+        for a, b in WINDOWS[:2]:
+            ax.axvspan(a, b, color="0.93" if a < 0.2 else "0.85", zorder=0)
+        for r in (x for x in runs if x["scene"] == scene):
+            c = f"C{models.index(r['model'])}"
+            ls = {1: ":", 2: "-", 3: "--"}.get(r["seed"], "-.")
+            ax.plot([x["strain"] for x in r["rows"]], [x["eta"] for x in r["rows"]], ls,
+                    color=c, lw=1.2, label=f"{r['model']} (n {r['n_bodies_requested']}, "
+                                           f"seed {r['seed']})")
+        ax.axhline(1.092 if scene == "ac" else 0.837, color="tab:green", ls="--", lw=1)
+        ax.set_xlabel("|ε_11|")
+        ax.set_ylabel("η = q/p")
+        ax.set_title(f"{scene.upper()} at {p0 / 1e3:g} kPa, μ_prep {mu_prep:g}: windows "
+                     f"17–25 % (this issue) and 25–40 % (issue 11)", fontsize=8)
+        ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    Path(png).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+
+
 #: the size-convergence series: (scene, p0, μ_prep) of the scenes run at several sizes
 SIZE_SCENES = (("ac", 100e3, 0.1), ("ae", 100e3, 0.1), ("ss", 400e3, 0.5))
 
 
 def size_convergence(rows, strain: float = 0.25):
-    """Per scene of ``SIZE_SCENES`` and model run at two or more sizes: the value at each
-    size (seeds averaged, ± their spread) and, for each smaller size, whether its value lies
-    within the larger of its own and the largest sample's error bars (the rule of
-    ``cheapest``)."""
+    """Per scene of ``SIZE_SCENES`` and model run at two or more sizes: at each size the
+    seeds' mean, their spread (``sd``), a run's own fluctuation (``inrun``, see ``_inrun``)
+    and the sample scatter ``err`` = the larger of the two (two or three seeds estimate a
+    spread poorly; one run is at least as uncertain as its own fluctuation). The reference
+    is the largest size with two or more seeds; ``within_reference``: the size's mean lies
+    within the reference's sample scatter of the reference's mean; ``within_error_bars``:
+    within the larger of the two scatters (the rule of ``cheapest``)."""
     res = []
     for scene, p0, mu_prep in SIZE_SCENES:
         here = [r for r in rows if (r["scene"], r["p0"], r["mu_prep"], r["strain"])
@@ -211,18 +257,27 @@ def size_convergence(rows, strain: float = 0.25):
             rs = sorted((r for r in here if r["model"] == model), key=lambda r: r["n"])
             if len(rs) < 2:
                 continue
-            big = rs[-1]
-            res.append({"scene": scene, "p0": p0, "model": model, "largest_n": big["n"],
-                        "sizes": [{"n": r["n"], "seeds": r["seeds"], "value": r["value"],
-                                   "err": r["err"], "cpu_s": r["cpu_s"],
-                                   "within_largest": abs(r["value"] - big["value"])
-                                   <= max(r["err"], big["err"])} for r in rs]})
+            sizes = []
+            for r in rs:
+                sd = r["err"] if r["seeds"] > 1 else float("nan")
+                sizes.append({"n": r["n"], "seeds": r["seeds"], "value": r["value"],
+                              "values": r["values"], "sd": sd, "inrun": r["inrun"],
+                              "err": float(np.nanmax([sd, r["inrun"]])), "cpu_s": r["cpu_s"]})
+            ref = max((z for z in sizes if z["seeds"] > 1), key=lambda z: z["n"],
+                      default=sizes[-1])
+            for z in sizes:
+                d = abs(z["value"] - ref["value"])
+                z["within_reference"] = bool(d <= ref["err"])
+                z["within_error_bars"] = bool(d <= max(z["err"], ref["err"]))
+            res.append({"scene": scene, "p0": p0, "model": model, "reference_n": ref["n"],
+                        "reference_value": ref["value"], "reference_err": ref["err"],
+                        "sizes": sizes})
     return res
 
 
 def plot_size(rows, png, strain: float = 0.25):
     """M_c, M_e and α − β against the number of bodies (log axis), one line per model,
-    each seed a small dot, the seed mean ± spread a marker."""
+    each seed a small dot, the seeds' mean ± the sample scatter (``size_convergence``)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -240,10 +295,9 @@ def plot_size(rows, png, strain: float = 0.25):
             ns = [z["n"] * shift for z in c["sizes"]]
             ax.errorbar(ns, [z["value"] for z in c["sizes"]], yerr=[z["err"] for z in c["sizes"]],
                         fmt="o-", color=col, capsize=2, label=m)
-            for r in rows:
-                if (r["scene"], r["p0"], r["model"], r["strain"]) == (scene, p0, m, strain):
-                    ax.plot([r["n"] * shift] * len(r["values"]), r["values"], ".", color=col,
-                            alpha=0.4, ms=4)
+            for z in c["sizes"]:
+                ax.plot([z["n"] * shift] * len(z["values"]), z["values"], ".", color=col,
+                        alpha=0.4, ms=4)
         ax.set_xscale("log")
         ticks = sorted({z["n"] for c in series for z in c["sizes"]})
         ax.set_xticks(ticks)
@@ -270,6 +324,8 @@ def main(argv=None):
                     help="also draw α and β against γ of the simple-shear runs")
     ap.add_argument("--png-size", default=None,
                     help="also draw the size convergence (SIZE_SCENES against bodies)")
+    ap.add_argument("--png-strain", default=None,
+                    help="also draw η against strain of the runs to 40 %% (strain windows)")
     ap.add_argument("--n", type=int, default=200, help="bodies of the model chart's runs")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
@@ -283,6 +339,8 @@ def main(argv=None):
         plot_angles([x for x in lines if x.get("n_bodies_requested", 200) == args.n], args.png_angles)
     if args.png_size:
         plot_size(every, args.png_size)
+    if args.png_strain:
+        plot_strain(lines, args.png_strain)
     for r in every:
         print(json.dumps(r) if args.json else r)
     for c in cheapest(rows):
