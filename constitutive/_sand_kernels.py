@@ -690,21 +690,48 @@ def _cp_predictor(y, de, pr):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
-def _advance(y, out, dy, dl, wr, pr):
-    """out = y + dl dy (dy: rates per unit multiplier of the state whose flow quantities
-    are wr), except the two relaxations, integrated exactly for the step with n, D
-    fixed: the fabric-dilatancy tensor z -> -z_max n at the rate c_z <-d eps_v^p>
-    (c_z = 600 for Toyoura: c_z |d eps_v^p| is ~0.6 at a 1e-3 step, where a linear step
-    errs by several per cent per increment), and the fabric F -> n at the rate c_F dl.
+def _advance(y, out, dy, dl):
+    """out = y + dl dy (dy: rates per unit multiplier) for stress, alpha and the plastic
+    strains; z and F keep their start values during the return (:func:`_relax`).
     ``out`` may be ``y``."""
     for i in range(NY):
-        out[i] = y[i] + dl * dy[i]
-    ez = math.exp(-pr[Q_CZ] * max(-dl * wr[18], 0.0))
+        if i < Y_Z or i >= Y_F + 6:
+            out[i] = y[i] + dl * dy[i]
+        else:
+            out[i] = y[i]
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _relax(y, evp0, dlt, pr):
+    """z and F at the end of a return, from their start values in y, the net plastic
+    volumetric strain of the return (trace of eps^p minus ``evp0``) and its net
+    multiplier ``dlt``, with the end normal n: the two relaxations integrated exactly for
+    n fixed, z -> -z_max n at the rate c_z <-d eps_v^p> and F -> n at the rate c_F dl.
+    Per correction they would be wrong twice over: c_z = 600 for Toyoura makes
+    c_z |d eps_v^p| ~0.6 at a 1e-3 step (a linear step errs by several per cent), and a
+    correction that overshoots and comes back leaves the one-sided <-d eps_v^p> of both
+    (z grew twice as fast as the converged explicit scheme's in a test path)."""
+    p = (y[0] + y[1] + y[2]) / 3.0
+    ip = 1.0 / p
+    d0 = (y[0] - p) * ip - y[Y_AL]
+    d1 = (y[1] - p) * ip - y[Y_AL + 1]
+    d2 = (y[2] - p) * ip - y[Y_AL + 2]
+    d3 = y[3] * ip - y[Y_AL + 3]
+    d4 = y[4] * ip - y[Y_AL + 4]
+    d5 = y[5] * ip - y[Y_AL + 5]
+    nn = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (d3 * d3 + d4 * d4 + d5 * d5))
+    if not nn > 0.0:
+        return
+    inn = 1.0 / nn
+    devp = y[Y_EP] + y[Y_EP + 1] + y[Y_EP + 2] - evp0
+    ez = math.exp(-pr[Q_CZ] * max(-devp, 0.0))
+    eF = math.exp(-pr[Q_CF] * dlt)
     zm = pr[Q_ZMAX]
-    eF = math.exp(-pr[Q_CF] * dl)
+    dn = (d0, d1, d2, d3, d4, d5)
     for i in range(6):
-        out[Y_Z + i] = -zm * wr[i] + (y[Y_Z + i] + zm * wr[i]) * ez
-        out[Y_F + i] = wr[i] + (y[Y_F + i] - wr[i]) * eF
+        ni = dn[i] * inn
+        y[Y_Z + i] = -zm * ni + (y[Y_Z + i] + zm * ni) * ez
+        y[Y_F + i] = ni + (y[Y_F + i] - ni) * eF
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
@@ -763,6 +790,7 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
     """The plastic part of :func:`_cp_step` from the elastic trial state y (outside the
     cone), void ratio e1 at the end of the increment."""
     pmin = pr[Q_PMIN]
+    evp0 = y[Y_EP] + y[Y_EP + 1] + y[Y_EP + 2]
     p = (y[0] + y[1] + y[2]) / 3.0
     if not _plastic(y, ain, pr, w):
         return NO_CONVERGENCE, 0, False
@@ -781,7 +809,7 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
     if mid and f > tol and den > 0.0:
         _plastic_rate(y, w, zero, 1.0, pr, dy)
         dl0 = p * f / den
-        _advance(y, ym, dy, 0.5 * dl0, w, pr)
+        _advance(y, ym, dy, 0.5 * dl0)
         for i in range(6):
             s0[i] = dl0 * dy[i]
         if (ym[0] + ym[1] + ym[2]) > 3.0 * pmin and _plastic(ym, ain, pr, wm):
@@ -796,6 +824,9 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
             if den1 > 0.0:
                 _plastic_rate(ym, wm, zero, 1.0, pr, dy)
                 dl, found = _line_root(y, dy, p * f / den1, tol, rc, ntr)
+            else:
+                found = False
+            if found:
                 es = 0.0
                 ns = 0.0
                 for i in range(6):
@@ -804,28 +835,31 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
                     ns += c2 * y[i] * y[i]
                 if can_split and es > pr[Q_CPETOL] ** 2 * ns:
                     return SPLIT, 1, True
-                _advance(y, y, dy, dl, wm, pr)
+                _advance(y, y, dy, dl)
                 y[Y_E] = e1
                 nit = 1
                 p = (y[0] + y[1] + y[2]) / 3.0
                 if not p > pmin:
                     return LIQUEFIED, nit, True
-                if found:
-                    # on the cone by construction: no evaluation at the end state; the
-                    # tangent is the continuum one of the midpoint state, whose flow
-                    # quantities made the step (the same small-increment limit)
-                    if not _same_side(y, ntr):
-                        return NO_CONVERGENCE, nit, True
-                    for i in range(NW):
-                        w[i] = wm[i]
-                    return OK, nit, True
-                if not _plastic(y, ain, pr, w):
+                # on the cone by construction: no evaluation at the end state; the
+                # tangent is the continuum one of the midpoint state, whose flow
+                # quantities made the step (the same small-increment limit)
+                if not _same_side(y, ntr):
                     return NO_CONVERGENCE, nit, True
+                for i in range(NW):
+                    w[i] = wm[i]
+                _relax(y, evp0, dl, pr)
+                return OK, nit, True
+            # the midpoint's line misses the cone (n turns during the return): the
+            # corrections below from the trial state, as the plain return
+    dlt = 0.0
+    fprev = 0.0
     while True:
         f = w[28] - rc
         if abs(f) <= tol:
             if _dd(w, 0, ntr, 0) <= 0.0:
                 return NO_CONVERGENCE, nit, True
+            _relax(y, evp0, dlt, pr)
             return OK, nit, True
         if nit >= maxit:
             return NO_CONVERGENCE, nit, True
@@ -834,18 +868,26 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
             return NO_CONVERGENCE, nit, True
         dl = p * f / den
         _plastic_rate(y, w, zero, 1.0, pr, dy)
-        found = False
-        if mid:
-            dl, found = _line_root(y, dy, dl, tol, rc, ntr)
-        _advance(y, y, dy, dl, w, pr)
+        # (no exact root along this line: that would be a forward-Euler step with the
+        # rates of one state; re-evaluating them is what makes the return accurate)
+        _advance(y, y, dy, dl)
+        dlt += dl
         y[Y_E] = e1
         nit += 1
         p = (y[0] + y[1] + y[2]) / 3.0
         if not p > pmin:
             return LIQUEFIED, nit, True
-        if found:
-            # on the cone by construction (w: the state whose rates made the step)
-            return (OK if _same_side(y, ntr) else NO_CONVERGENCE), nit, True
+        # the corrections converge quadratically (|f| 5e-2, 7e-3, 4e-4, 3e-6, 1e-10 at a
+        # typical 1e-4 increment): where the estimate of the next residual,
+        # |f|^3/f_prev^2, is far below the tolerance, the state is accepted without
+        # evaluating it (w, for the tangent, is that of the state one correction before:
+        # a multiplier difference of ~1e-6 relative)
+        if fprev != 0.0 and abs(f) ** 3 <= 1e-2 * tol * fprev * fprev:
+            if not _same_side(y, ntr):
+                return NO_CONVERGENCE, nit, True
+            _relax(y, evp0, dlt, pr)
+            return OK, nit, True
+        fprev = f
         if not _plastic(y, ain, pr, w):
             return NO_CONVERGENCE, nit, True
 

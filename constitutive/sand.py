@@ -109,7 +109,7 @@ class DafaliasManzari:
     tangent: str = "continuum"
     integrator: str = "explicit"
     cp_maxit: int = 25
-    cp_max_split: int = 6
+    cp_max_split: int = 10
     cp_tol: float = 1e-10
     cp_midpoint: bool = True
     cp_etol: float = 0.02

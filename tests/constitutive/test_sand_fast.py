@@ -16,8 +16,9 @@ from constitutive.sand import DafaliasManzari, TOYOURA
 from test_integrators import _fd_tangent
 
 M = TOYOURA
-CP = dataclasses.replace(TOYOURA, integrator="cutting_plane")
-CP1 = dataclasses.replace(CP, cp_midpoint=False)          # plain Ortiz & Simo return
+CP = dataclasses.replace(TOYOURA, integrator="cutting_plane", cp_midpoint=False)
+CPM = dataclasses.replace(CP, cp_midpoint=True)
+CPD = dataclasses.replace(TOYOURA, integrator="cutting_plane")     # the default options
 TC = np.array([-0.5, -0.5, 1.0, 0, 0, 0])
 
 
@@ -41,18 +42,19 @@ def _reference(sig, sv, de, n=100):
 
 
 def test_accuracy_against_converged_explicit_and_order():
-    """One increment along triaxial compression from the cone: the midpoint return's
-    relative stress error is below 1e-5 at 1e-4 strain and at least 30x below the plain
-    cutting plane's; the plain one's error grows ~ increment^2 (first-order scheme:
-    x >= 50 per decade), the midpoint one's faster than linearly."""
+    """One increment along triaxial compression (a proportional path) from the cone: the
+    plain cutting plane's relative stress error grows ~ increment^2 (a first-order
+    scheme: x >= 50 per decade) and is below 5e-4 at 1e-4 strain; the midpoint option's
+    is below 1e-5 there, at least 30x below the plain one's, and grows faster than
+    linearly."""
     sig, sv = _loaded_on_cone()
     err = {}
     for mag in (1e-5, 1e-4):
         ref = _reference(sig, sv, mag * TC)
-        for name, m in (("mid", CP), ("plain", CP1)):
+        for name, m in (("mid", CPM), ("plain", CP)):
             r = update(sig, sv, mag * TC, m, convention="soil")
             err[name, mag] = _nrm(r.stress - ref) / _nrm(ref)
-    assert err["mid", 1e-4] < 1e-5
+    assert err["mid", 1e-4] < 1e-5 and err["plain", 1e-4] < 5e-4
     assert err["plain", 1e-4] > 30 * err["mid", 1e-4]
     assert err["plain", 1e-4] / err["plain", 1e-5] > 50
     assert err["mid", 1e-4] / err["mid", 1e-5] > 20
@@ -91,7 +93,7 @@ def test_toyoura_paths_match_the_explicit_scheme(kind, e0, p0):
     angle within 0.05 deg, psi_end within 1e-3 and p_min within 1 % of the explicit
     scheme; status 0; the drained peak within 2 deg of the data."""
     out = {}
-    for name, m in (("ex", M), ("cp", CP)):
+    for name, m in (("ex", M), ("cp", CPD)):
         sig, sv = m.initial_state(p0=p0, e0=e0)
         path = (paths.triaxial_compression(p0, strain=0.3) if kind == "drained"
                 else paths.constant_volume(strain=0.3))
@@ -112,19 +114,20 @@ def test_where_the_return_stops_converging_and_what_it_returns():
     """From the cone at eta = 0.6 (p = 93.5 kPa): the plain cutting plane without
     subdivision converges along triaxial compression up to 2e-2 and along simple shear
     (gamma_13) up to 3e-3; at 5e-2 and 1e-2 it stops (status NO_CONVERGENCE, or LIQUEFIED
-    where a return overshoots to p_min), the input state kept, no NaN. The default
-    integrator (midpoint return, local error estimate, up to 2^6 parts, the plain return
-    as the last resort, flagged by a negative iteration count) converges along simple
-    shear and compression up to 0.2 in one increment; a volumetric expansion of 0.2
-    (p -> 0) returns LIQUEFIED."""
+    where a return overshoots to p_min), the input state kept, no NaN. With the default
+    subdivision (up to 2^10 parts) it converges along compression up to 0.2 in one
+    increment; a volumetric expansion of 0.2 (p -> 0) returns LIQUEFIED. The default
+    integrator (midpoint predictor, the plain return as its last resort) converges along
+    simple shear and compression up to 0.2."""
     sig, sv = _loaded_on_cone()
-    raw = dataclasses.replace(CP1, cp_max_split=0)
+    raw = dataclasses.replace(CP, cp_max_split=0)
     shear = np.array([0, 0, 0, 0, 1.0, 0])
     expand = np.array([-1.0, -1.0, 1.0, 0, 0, 0])
     cases = [(raw, TC, 2e-2, K.OK), (raw, TC, 5e-2, None),
              (raw, shear, 3e-3, K.OK), (raw, shear, 1e-2, None),
-             (CP, shear, 1e-2, K.OK), (CP, shear, 0.2, K.OK), (CP, TC, 0.1, K.OK),
-             (CP, TC, 0.2, K.OK), (CP, expand, 0.2, K.LIQUEFIED)]
+             (CP, shear, 1e-2, K.OK), (CP, TC, 0.1, K.OK), (CP, TC, 0.2, K.OK),
+             (CP, expand, 0.2, K.LIQUEFIED), (CPD, shear, 0.2, K.OK),
+             (CPD, TC, 0.2, K.OK)]
     for m, d, mag, status in cases:
         r = update(sig, sv, mag * d, m, convention="soil", check=False)
         for a in r:
@@ -136,7 +139,6 @@ def test_where_the_return_stops_converging_and_what_it_returns():
             assert r.status in ((K.NO_CONVERGENCE, K.LIQUEFIED) if status is None
                                 else (status,)), (mag, d)
             assert np.array_equal(r.stress, sig) and np.array_equal(r.statev, sv)
-    assert update(sig, sv, 0.2 * TC, CP, convention="soil").statev[21] < 0
 
 
 def test_stability_battery_10000_random_increments():
@@ -165,7 +167,7 @@ def test_stability_battery_10000_random_increments():
     dirn = rng.normal(size=(10000, 6))
     dirn /= np.linalg.norm(dirn, axis=1)[:, None]
     de = dirn * 10 ** rng.uniform(-6, -3, 10000)[:, None]
-    r = update_batch(sig, sv, de, CP, convention="soil", check=False)
+    r = update_batch(sig, sv, de, CPD, convention="soil", check=False)
     assert set(np.unique(r.status)) <= {K.OK, K.LIQUEFIED}
     assert np.mean(r.status == K.OK) > 0.95
     for a in (r.stress, r.statev, r.ddsdde):
