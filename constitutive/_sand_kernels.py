@@ -28,8 +28,8 @@ from ._kernels import (_FM, OK, NO_CONVERGENCE, BAD_INPUT, MAX_SUBSTEPS, LIQUEFI
 # ---------------------------------------------------------------- layouts
 (Q_G0, Q_NU, Q_M, Q_C, Q_LAMC, Q_EC0, Q_XI, Q_MCONE, Q_H0, Q_CH, Q_NB, Q_A0, Q_ND,
  Q_ZMAX, Q_CZ, Q_PA, Q_PMIN, Q_KF, Q_CF, Q_STOL, Q_FTOL, Q_MAXSTEPS, Q_UTOL,
- Q_TANG, Q_INTEG, Q_CPIT, Q_CPSPLIT, Q_CPTOL, Q_CPMID, Q_CPETOL) = range(30)
-NQ = 30
+ Q_TANG, Q_INTEG, Q_CPIT, Q_CPSPLIT, Q_CPTOL, Q_CPMID, Q_CPETOL, Q_CPLINE) = range(31)
+NQ = 31
 SPLIT = -1           # internal status of _cp_step: the increment is too large, subdivide
 TANGENT_CONTINUUM, TANGENT_ALGORITHMIC = 0, 1     # values of props[Q_TANG]
 INTEG_EXPLICIT, INTEG_CUTTING_PLANE = 0, 1        # values of props[Q_INTEG]
@@ -868,8 +868,14 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
             return NO_CONVERGENCE, nit, True
         dl = p * f / den
         _plastic_rate(y, w, zero, 1.0, pr, dy)
-        # (no exact root along this line: that would be a forward-Euler step with the
-        # rates of one state; re-evaluating them is what makes the return accurate)
+        # close to the cone (|f| below props[Q_CPLINE] of the cone radius) the rest of
+        # the return goes to the exact root along this line (:func:`_line_root`): the
+        # rates barely change over what is left, and the corrections that would follow
+        # are saved. Far from it, no: a whole return along the rates of one state is a
+        # forward-Euler step, and re-evaluating them is what makes the return accurate
+        found = False
+        if abs(f) < pr[Q_CPLINE] * rc:
+            dl, found = _line_root(y, dy, dl, tol, rc, ntr)
         _advance(y, y, dy, dl)
         dlt += dl
         y[Y_E] = e1
@@ -877,6 +883,11 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
         p = (y[0] + y[1] + y[2]) / 3.0
         if not p > pmin:
             return LIQUEFIED, nit, True
+        if found:
+            if not _same_side(y, ntr):
+                return NO_CONVERGENCE, nit, True
+            _relax(y, evp0, dlt, pr)
+            return OK, nit, True
         # the corrections converge quadratically (|f| 5e-2, 7e-3, 4e-4, 3e-6, 1e-10 at a
         # typical 1e-4 increment): where the estimate of the next residual,
         # |f|^3/f_prev^2, is far below the tolerance, the state is accepted without

@@ -111,8 +111,9 @@ class DafaliasManzari:
     cp_maxit: int = 25
     cp_max_split: int = 10
     cp_tol: float = 1e-10
-    cp_midpoint: bool = True
+    cp_midpoint: bool = False
     cp_etol: float = 0.02
+    cp_line: float = 0.5
 
     nstatv = NSTATV_SAND
     statev_names = STATEV_NAMES_SAND
@@ -160,6 +161,7 @@ class DafaliasManzari:
                 raise ValueError(f"{name} = {v!r} must be an integer in [{lo}, {hi}]")
         _num("cp_tol", self.cp_tol, 0.0, 1e-4)
         _num("cp_etol", self.cp_etol, 0.0, None)
+        _num("cp_line", self.cp_line, 0.0, 1.0, lo_open=False, hi_open=False)
         if self.tangent not in ("continuum", "algorithmic"):
             raise ValueError(f"tangent must be 'continuum' or 'algorithmic', got "
                              f"{self.tangent!r}")
@@ -183,7 +185,7 @@ class DafaliasManzari:
                       else SK.INTEG_EXPLICIT),
                      (SK.Q_CPIT, self.cp_maxit), (SK.Q_CPSPLIT, self.cp_max_split),
                      (SK.Q_CPTOL, self.cp_tol), (SK.Q_CPMID, float(bool(self.cp_midpoint))),
-                     (SK.Q_CPETOL, self.cp_etol)):
+                     (SK.Q_CPETOL, self.cp_etol), (SK.Q_CPLINE, self.cp_line)):
             p[k] = v
         return p
 

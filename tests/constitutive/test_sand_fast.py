@@ -16,7 +16,7 @@ from constitutive.sand import DafaliasManzari, TOYOURA
 from test_integrators import _fd_tangent
 
 M = TOYOURA
-CP = dataclasses.replace(TOYOURA, integrator="cutting_plane", cp_midpoint=False)
+CP = dataclasses.replace(TOYOURA, integrator="cutting_plane", cp_line=0.0)  # pure
 CPM = dataclasses.replace(CP, cp_midpoint=True)
 CPD = dataclasses.replace(TOYOURA, integrator="cutting_plane")     # the default options
 TC = np.array([-0.5, -0.5, 1.0, 0, 0, 0])
@@ -89,25 +89,30 @@ def test_continuum_tangent_against_finite_differences():
                                           ("undrained", 0.833, 1000e3)])
 def test_toyoura_paths_match_the_explicit_scheme(kind, e0, p0):
     """Drained TC (Verdugo & Ishihara 1996, sigma_3 = 100 kPa, e0 = 0.831: peak
-    sigma_1/sigma_3 = 3.407) and undrained TC to 30 % at 1e-3 increments: peak friction
-    angle within 0.05 deg, psi_end within 1e-3 and p_min within 1 % of the explicit
-    scheme; status 0; the drained peak within 2 deg of the data."""
+    sigma_1/sigma_3 = 3.407) and undrained TC of a dense sample (e = 0.833 from 1 MPa) to
+    30 % at 1e-3 increments, default cutting plane and its midpoint option against the
+    explicit scheme: status 0, peak friction angle within 0.05 deg, psi_end within 1e-3;
+    the undrained p_min (at the phase transformation) within 5 % (default: a first-order
+    scheme, +3.0 % here, +0.6 % at 3e-4 increments) and 1 % (midpoint option, -0.3 %);
+    the drained peak within 2 deg of the data."""
     out = {}
-    for name, m in (("ex", M), ("cp", CPD)):
+    for name, m in (("ex", M), ("cp", CPD), ("cpm", CPM)):
         sig, sv = m.initial_state(p0=p0, e0=e0)
         path = (paths.triaxial_compression(p0, strain=0.3) if kind == "drained"
                 else paths.constant_volume(strain=0.3))
         out[name] = r = run_path(m, path, sig, sv, n_steps=300)
         assert r.status == 0
-    a, b = out["cp"], out["ex"]
-    if kind == "drained":
-        phi = [friction_angle(ratio=(r.stress[:, 2, 2] / r.stress[:, 0, 0]).max())
-               for r in (a, b)]
-        assert abs(phi[0] - phi[1]) < 0.05
-        assert abs(phi[0] - friction_angle(ratio=3.407)) < 2.0
-    else:
-        assert a.p.min() == pytest.approx(b.p.min(), rel=1e-2)
-    assert abs(M.psi(a.e[-1], a.p[-1]) - M.psi(b.e[-1], b.p[-1])) < 1e-3
+    b = out["ex"]
+    for name, tol in (("cp", 0.05), ("cpm", 0.01)):
+        a = out[name]
+        if kind == "drained":
+            phi = [friction_angle(ratio=(r.stress[:, 2, 2] / r.stress[:, 0, 0]).max())
+                   for r in (a, b)]
+            assert abs(phi[0] - phi[1]) < 0.05
+            assert abs(phi[0] - friction_angle(ratio=3.407)) < 2.0
+        else:
+            assert a.p.min() == pytest.approx(b.p.min(), rel=tol)
+        assert abs(M.psi(a.e[-1], a.p[-1]) - M.psi(b.e[-1], b.p[-1])) < 1e-3
 
 
 def test_where_the_return_stops_converging_and_what_it_returns():
@@ -204,15 +209,15 @@ def test_selection_api_batch_and_bad_values():
     equal to single updates, statev ``iterations`` = the corrections, named errors."""
     sig, sv = _loaded_on_cone()
     de = np.array([-2e-5, -3e-5, 1e-4, 1e-5, 0, -1e-5])
-    a = update(sig, sv, de, CP, convention="soil")
+    a = update(sig, sv, de, CPD, convention="soil")
     b = update(sig, sv, de, M, integrator="cutting_plane", convention="soil")
-    c = update(sig, sv, de, CP, integrator="explicit", convention="soil")
+    c = update(sig, sv, de, CPD, integrator="explicit", convention="soil")
     d = update(sig, sv, de, M, convention="soil")
     assert np.array_equal(a.stress, b.stress) and np.array_equal(c.stress, d.stress)
     assert not np.array_equal(a.stress, d.stress)
     assert 1 <= a.statev[21] <= CP.cp_maxit and a.statev[22] == 1.0
     n = 5
-    bt = update_batch(np.tile(-sig, (n, 1)), np.tile(sv, (n, 1)), np.tile(-de, (n, 1)), CP)
+    bt = update_batch(np.tile(-sig, (n, 1)), np.tile(sv, (n, 1)), np.tile(-de, (n, 1)), CPD)
     assert np.allclose(bt.stress, -a.stress, rtol=1e-14)
     assert np.allclose(bt.ddsdde, a.ddsdde, rtol=1e-14)
     for kw, name in ((dict(integrator="implicit"), "integrator"),
