@@ -111,7 +111,7 @@ class DafaliasManzari:
     cp_maxit: int = 25
     cp_max_split: int = 10
     cp_tol: float = 1e-10
-    cp_midpoint: bool = False
+    cp_midpoint: bool = True
     cp_etol: float = 0.02
     cp_line: float = 0.5
 

@@ -16,7 +16,8 @@ from constitutive.sand import DafaliasManzari, TOYOURA
 from test_integrators import _fd_tangent
 
 M = TOYOURA
-CP = dataclasses.replace(TOYOURA, integrator="cutting_plane", cp_line=0.0)  # pure
+CP = dataclasses.replace(TOYOURA, integrator="cutting_plane", cp_midpoint=False,
+                         cp_line=0.0)                     # the plain Ortiz & Simo return
 CPM = dataclasses.replace(CP, cp_midpoint=True)
 CPD = dataclasses.replace(TOYOURA, integrator="cutting_plane")     # the default options
 TC = np.array([-0.5, -0.5, 1.0, 0, 0, 0])
@@ -90,20 +91,21 @@ def test_continuum_tangent_against_finite_differences():
 def test_toyoura_paths_match_the_explicit_scheme(kind, e0, p0):
     """Drained TC (Verdugo & Ishihara 1996, sigma_3 = 100 kPa, e0 = 0.831: peak
     sigma_1/sigma_3 = 3.407) and undrained TC of a dense sample (e = 0.833 from 1 MPa) to
-    30 % at 1e-3 increments, default cutting plane and its midpoint option against the
-    explicit scheme: status 0, peak friction angle within 0.05 deg, psi_end within 1e-3;
-    the undrained p_min (at the phase transformation) within 5 % (default: a first-order
-    scheme, +3.0 % here, +0.6 % at 3e-4 increments) and 1 % (midpoint option, -0.3 %);
-    the drained peak within 2 deg of the data."""
+    30 % at 1e-3 increments, the default cutting plane (midpoint predictor) and the
+    plain one against the explicit scheme: status 0, peak friction angle within 0.05
+    deg, psi_end within 1e-3; the undrained p_min (at the phase transformation) within
+    1 % (default, -0.3 %) and 5 % (plain: first order, +3.0 % here, +0.6 % at 3e-4
+    increments); the drained peak within 2 deg of the data."""
     out = {}
-    for name, m in (("ex", M), ("cp", CPD), ("cpm", CPM)):
+    for name, m in (("ex", M), ("cp", CPD),
+                    ("cpp", dataclasses.replace(CPD, cp_midpoint=False))):
         sig, sv = m.initial_state(p0=p0, e0=e0)
         path = (paths.triaxial_compression(p0, strain=0.3) if kind == "drained"
                 else paths.constant_volume(strain=0.3))
         out[name] = r = run_path(m, path, sig, sv, n_steps=300)
         assert r.status == 0
     b = out["ex"]
-    for name, tol in (("cp", 0.05), ("cpm", 0.01)):
+    for name, tol in (("cp", 0.01), ("cpp", 0.05)):
         a = out[name]
         if kind == "drained":
             phi = [friction_angle(ratio=(r.stress[:, 2, 2] / r.stress[:, 0, 0]).max())
