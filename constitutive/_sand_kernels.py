@@ -28,8 +28,8 @@ from ._kernels import (_FM, OK, NO_CONVERGENCE, BAD_INPUT, MAX_SUBSTEPS, LIQUEFI
 # ---------------------------------------------------------------- layouts
 (Q_G0, Q_NU, Q_M, Q_C, Q_LAMC, Q_EC0, Q_XI, Q_MCONE, Q_H0, Q_CH, Q_NB, Q_A0, Q_ND,
  Q_ZMAX, Q_CZ, Q_PA, Q_PMIN, Q_KF, Q_CF, Q_STOL, Q_FTOL, Q_MAXSTEPS, Q_UTOL,
- Q_TANG, Q_INTEG, Q_CPIT, Q_CPSPLIT, Q_CPTOL, Q_CPMID, Q_CPETOL, Q_CPLINE) = range(31)
-NQ = 31
+ Q_TANG, Q_INTEG, Q_CPIT, Q_CPSPLIT, Q_CPTOL, Q_CPMID, Q_CPETOL, Q_CPLINE, Q_CPDP) = range(32)
+NQ = 32
 SPLIT = -1           # internal status of _cp_step: the increment is too large, subdivide
 TANGENT_CONTINUUM, TANGENT_ALGORITHMIC = 0, 1     # values of props[Q_TANG]
 INTEG_EXPLICIT, INTEG_CUTTING_PLANE = 0, 1        # values of props[Q_INTEG]
@@ -672,17 +672,28 @@ def _line_root(y, dy, dl, tol, rc, ntr):
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _cp_predictor(y, de, pr):
-    """Elastic predictor on y in place, moduli at the mid-increment state (p from the
-    start moduli, e the mean of start and end); returns the end void ratio."""
+    """Elastic predictor on y in place; returns the end void ratio. With e at its mean
+    over the increment, K = k sqrt(p) and G = g sqrt(p) (Dafalias & Manzari 2004) give
+    dp = k sqrt(p) d eps_v exactly: sqrt(p_1) = sqrt(p_0) + k d eps_v / 2, and sqrt(p),
+    linear in eps_v, averages to (sqrt(p_0) + sqrt(p_1))/2 for the deviator. p_1 <= p_min
+    (a dilative increment that unloads to zero stress) is returned as it is for the
+    caller's LIQUEFIED test."""
     p0 = (y[0] + y[1] + y[2]) / 3.0
     e0 = y[Y_E]
     dev = de[0] + de[1] + de[2]
     e1 = (1.0 + e0) * math.exp(-dev) - 1.0
-    G, K = moduli(p0, e0, pr)
-    G, K = moduli(p0 + 0.5 * K * dev, 0.5 * (e0 + e1), pr)
+    G, K = moduli(p0, 0.5 * (e0 + e1), pr)
+    s0 = math.sqrt(max(p0, pr[Q_PMIN]))
+    s1 = s0 + 0.5 * K / s0 * dev
+    if s1 > 0.0:
+        dp = s1 * s1 - p0
+        G *= 0.5 * (s0 + s1) / s0
+    else:
+        dp = -p0
+        G *= 0.5
     d3 = dev / 3.0
     for i in range(3):
-        y[i] += K * dev + 2.0 * G * (de[i] - d3)
+        y[i] += dp + 2.0 * G * (de[i] - d3)
     for i in range(3, 6):
         y[i] += G * de[i]
     y[Y_E] = e1
@@ -791,6 +802,18 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
     cone), void ratio e1 at the end of the increment."""
     pmin = pr[Q_PMIN]
     evp0 = y[Y_EP] + y[Y_EP + 1] + y[Y_EP + 2]
+    # a return whose plastic stress change (the sum of |dl| ||d sigma/dl|| over its
+    # steps) exceeds props[Q_CPDP] of the trial stress is subdivided where subdivision
+    # is left: the error estimate of the first step cannot see how far a large
+    # increment carries the state (1 % increments towards p_min ended at 77 kPa instead
+    # of 2.6 kPa, reversals into extension with the wrong sign of q, without this bound)
+    dpmax = (pr[Q_CPDP] * math.sqrt(_dd(y, 0, y, 0)) if can_split else math.inf)
+    acc = 0.0
+    # ... and so is one whose back-stress ratio moves by more than props[Q_CPDP] (in
+    # stress-ratio units): after a load reversal h -> infinity at the start state, and a
+    # single return with that h moves the cone to the trial stress ratio
+    damax = pr[Q_CPDP] if can_split else math.inf
+    acca = 0.0
     p = (y[0] + y[1] + y[2]) / 3.0
     if not _plastic(y, ain, pr, w):
         return NO_CONVERGENCE, 0, False
@@ -841,6 +864,10 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
                 p = (y[0] + y[1] + y[2]) / 3.0
                 if not p > pmin:
                     return LIQUEFIED, nit, True
+                acc += abs(dl) * math.sqrt(_dd(dy, 0, dy, 0))
+                acca += abs(dl) * math.sqrt(_dd(dy, Y_AL, dy, Y_AL))
+                if acc > dpmax or acca > damax:
+                    return SPLIT, nit, True
                 # on the cone by construction: no evaluation at the end state; the
                 # tangent is the continuum one of the midpoint state, whose flow
                 # quantities made the step (the same small-increment limit)
@@ -859,6 +886,8 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
         if abs(f) <= tol:
             if _dd(w, 0, ntr, 0) <= 0.0:
                 return NO_CONVERGENCE, nit, True
+            if acc > dpmax or acca > damax:
+                return SPLIT, nit, True
             _relax(y, evp0, dlt, pr)
             return OK, nit, True
         if nit >= maxit:
@@ -878,6 +907,8 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
             dl, found = _line_root(y, dy, dl, tol, rc, ntr)
         _advance(y, y, dy, dl)
         dlt += dl
+        acc += abs(dl) * math.sqrt(_dd(dy, 0, dy, 0))
+        acca += abs(dl) * math.sqrt(_dd(dy, Y_AL, dy, Y_AL))
         y[Y_E] = e1
         nit += 1
         p = (y[0] + y[1] + y[2]) / 3.0
@@ -886,6 +917,8 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
         if found:
             if not _same_side(y, ntr):
                 return NO_CONVERGENCE, nit, True
+            if acc > dpmax or acca > damax:
+                return SPLIT, nit, True
             _relax(y, evp0, dlt, pr)
             return OK, nit, True
         # the corrections converge quadratically (|f| 5e-2, 7e-3, 4e-4, 3e-6, 1e-10 at a
@@ -896,6 +929,8 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
         if fprev != 0.0 and abs(f) ** 3 <= 1e-2 * tol * fprev * fprev:
             if not _same_side(y, ntr):
                 return NO_CONVERGENCE, nit, True
+            if acc > dpmax or acca > damax:
+                return SPLIT, nit, True
             _relax(y, evp0, dlt, pr)
             return OK, nit, True
         fprev = f

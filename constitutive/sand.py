@@ -114,6 +114,7 @@ class DafaliasManzari:
     cp_midpoint: bool = True
     cp_etol: float = 0.02
     cp_line: float = 0.5
+    cp_dp: float = 0.5
 
     nstatv = NSTATV_SAND
     statev_names = STATEV_NAMES_SAND
@@ -162,6 +163,7 @@ class DafaliasManzari:
         _num("cp_tol", self.cp_tol, 0.0, 1e-4)
         _num("cp_etol", self.cp_etol, 0.0, None)
         _num("cp_line", self.cp_line, 0.0, 1.0, lo_open=False, hi_open=False)
+        _num("cp_dp", self.cp_dp, 0.0, None)
         if self.tangent not in ("continuum", "algorithmic"):
             raise ValueError(f"tangent must be 'continuum' or 'algorithmic', got "
                              f"{self.tangent!r}")
@@ -185,7 +187,8 @@ class DafaliasManzari:
                       else SK.INTEG_EXPLICIT),
                      (SK.Q_CPIT, self.cp_maxit), (SK.Q_CPSPLIT, self.cp_max_split),
                      (SK.Q_CPTOL, self.cp_tol), (SK.Q_CPMID, float(bool(self.cp_midpoint))),
-                     (SK.Q_CPETOL, self.cp_etol), (SK.Q_CPLINE, self.cp_line)):
+                     (SK.Q_CPETOL, self.cp_etol), (SK.Q_CPLINE, self.cp_line),
+                     (SK.Q_CPDP, self.cp_dp)):
             p[k] = v
         return p
 
