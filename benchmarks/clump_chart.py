@@ -336,7 +336,9 @@ def main(argv=None):
     if args.png:
         plot(rows, args.png)
     if args.png_angles:
-        plot_angles([x for x in lines if x.get("n_bodies_requested", 200) == args.n], args.png_angles)
+        # one packing (seed 1) per model, as in the docs' table of the angles
+        plot_angles([x for x in lines if x.get("n_bodies_requested", 200) == args.n
+                     and x.get("seed", 1) == 1], args.png_angles)
     if args.png_size:
         plot_size(every, args.png_size)
     if args.png_strain:
