@@ -16,6 +16,12 @@ tangent returned is the continuum elastoplastic one at the final state, or (prop
 = 1) the algorithmic one, d sigma_{n+1}/d Delta eps of this update itself, by forward
 differences of the update (6 more integrations: the dyadic substep grid makes the update a
 smooth function of the increment, so the differences are accurate to ~1e-7).
+
+props[Q_INTEG] = INTEG_CUTTING_PLANE selects the cutting-plane return instead
+(:func:`_cp_step`, :func:`_cp_integrate`; Ortiz & Simo 1986): an elastic predictor and
+corrections along the flow quantities of the current state from the consistency
+condition linearised there (no Jacobian), with a midpoint predictor, subdivision and the
+plain return as fallbacks; statuses and statev as above (``iterations`` = corrections).
 """
 import math
 

@@ -82,6 +82,16 @@ class DafaliasManzari:
     end state, the small-increment limit) or ``"algorithmic"`` (d sigma_{n+1}/d Delta eps
     of the update itself by forward differences: 7 integrations per point instead of 1,
     quadratic convergence of an FE Newton; docs/sand.md).
+    ``integrator``: ``"explicit"`` (default, the reference) or ``"cutting_plane"`` (the
+    return of Ortiz & Simo 1986, ~10x faster at 1e-4 increments, first order; docs/sand.md)
+    with ``cp_maxit`` (corrections per return, [1, 1000]), ``cp_max_split`` (the
+    increment is split into up to 2^cp_max_split equal parts where a return fails,
+    [0, 20]), ``cp_tol`` (|f| in stress-ratio units), ``cp_midpoint`` (midpoint
+    predictor, second order on proportional paths), ``cp_etol`` (its local error estimate,
+    relative to the trial stress, above which the increment is split), ``cp_line``
+    (below this fraction of the cone radius a correction goes to the exact root of f on
+    its line, [0, 1]) and ``cp_dp`` (a return whose plastic stress change exceeds cp_dp of
+    the trial stress, or whose alpha moves by more than cp_dp, is split).
     """
     G0: float = 125.0
     nu: float = 0.05
