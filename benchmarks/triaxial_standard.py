@@ -7,13 +7,14 @@ Cundall damping 0.2, dt = 1.5076e-6 s; frictionless isotropic compaction to 100 
 
     python benchmarks/triaxial_standard.py --json [--seeds 0-4] [--n 2000] [--out DIR]
 
-With one seed (``--seed K``, default 0) it prints one JSON line: wall_s (preparation + shearing, s, JIT excluded), compile_s (JIT
-compile or cache load), prep_s, shear_s, steps (shearing steps), e0, peak_stress_ratio (max
-q/p), strain_at_peak, cs_stress_ratio (mean q/p over 25–30 % axial strain), e_cs (mean void
-ratio there), ev_end (volumetric strain, compression positive), Z_cs, servo_error_max
-(lateral stress error / 100 kPa after 1 % strain), compaction_steps, threading (kernel,
-threads, Numba layer, launch cost). With ``--seeds A-B`` (or a comma list) it prints one
-JSON line with ``per_seed`` (those figures for each seed) and ``spread`` (min, max, mean
+With one seed (``--seed K``, default 0) it prints one JSON line: wall_s (preparation +
+shearing, s, JIT excluded), compile_s (JIT compile or cache load), prep_s, shear_s, steps
+(shearing steps), e0, eta0 (q/p of the prepared sample, all six stress components),
+peak_stress_ratio (max q/p), strain_at_peak, cs_stress_ratio (mean q/p over 25–30 % axial
+strain), e_cs (mean void ratio there), ev_end (volumetric strain, compression positive),
+Z_cs, servo_error_max (lateral stress error / 100 kPa after 1 % strain), compaction_steps,
+threading (kernel, threads, Numba layer, launch cost). With ``--seeds A-B`` (or a comma
+list) it prints one JSON line with ``per_seed`` (those figures for each seed) and ``spread`` (min, max, mean
 of wall_s, prep_s, shear_s, compaction_steps, e0, peak_stress_ratio, cs_stress_ratio).
 """
 from __future__ import annotations
@@ -98,6 +99,7 @@ def _one(a, seed, prepare, run, triaxial_compression, compile_s):
     out = dict(wall_s=round(prep_s + shear_s, 2), compile_s=round(compile_s, 2),
                prep_s=round(prep_s, 2), shear_s=round(shear_s, 2), steps=int(res.meta["steps"]),
                n=a.n, seed=seed, e0=round(sample.e0, 4), Z0=round(sample.meta["Z0"], 3),
+               eta0=round(sample.meta["eta0"], 4),
                peak_stress_ratio=round(float(eta[k]), 4), strain_at_peak=round(float(ea[k]), 4),
                cs_stress_ratio=round(float(np.mean(eta[cs])), 4),
                e_cs=round(float(np.mean(res.e[cs])), 4), ev_end=round(float(res.ev[-1]), 4),

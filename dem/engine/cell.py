@@ -42,8 +42,15 @@ def volume(h: np.ndarray, dim: int) -> float:
     return float(abs(np.linalg.det(h if dim == 3 else h[:2, :2])))
 
 
+def displacement_gradient(h, h0) -> np.ndarray:
+    """F − I = (H − H0) H0⁻¹, formed from the difference so that it is exactly zero at the
+    reference cell (and free of cancellation at small strains) for any cell shape."""
+    h0 = np.asarray(h0)
+    return (np.asarray(h) - h0) @ np.linalg.inv(h0)
+
+
 def deformation_gradient(h, h0) -> np.ndarray:
-    return np.asarray(h) @ np.linalg.inv(h0)
+    return np.eye(3) + displacement_gradient(h, h0)
 
 
 def log_strain(h, h0) -> np.ndarray:
@@ -55,8 +62,8 @@ def log_strain(h, h0) -> np.ndarray:
 
 def engineering_strain(h, h0) -> np.ndarray:
     """Small-strain tensor, compression positive: −sym(F − I)."""
-    f = deformation_gradient(h, h0)
-    return -0.5 * (f + f.T) + np.eye(3)
+    g = displacement_gradient(h, h0)
+    return -0.5 * (g + g.T)
 
 
 # ---- 3×3 helpers for the kernels -----------------------------------------------------------

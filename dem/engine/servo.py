@@ -103,10 +103,12 @@ def stop_reached(acc, h, h0, mode, tg, spar, dim):
         # integral of the prescribed rate, also under simple shear); shear: F_ab
         v = -math.log(f) if sm == STOP_NORMAL_STRAIN else f
         return (v - spar[S_STOPVAL]) * spar[S_STOPDIR] >= 0.0
-    # equilibrium of the stress-controlled components and small unbalanced force
+    # equilibrium of the stress-controlled components (normal and shear, each within
+    # tol · p of its target) and small unbalanced force
     pt = spar[S_PTARGET]
     for a in range(dim):
-        if mode[a, a] == MODE_STRESS:
-            if abs(acc[A_STRESS + 4 * a] - tg[a, a]) > spar[S_TOLP] * pt:
-                return False
+        for b in range(a, dim):
+            if mode[a, b] == MODE_STRESS:
+                if abs(acc[A_STRESS + 3 * a + b] - tg[a, b]) > spar[S_TOLP] * pt:
+                    return False
     return acc[A_UNBAL] < spar[S_TOLUNB] and acc[A_NC] > 0

@@ -530,14 +530,31 @@ class Simulation:
             raise ValueError(f"until must be ('strain', comp, value) or "
                              f"('equilibrium', tol_stress, tol_unbalanced), got {until!r}")
 
+    def control_isotropic(self, p0: float, *, shear_free: bool = True,
+                          servo: ServoSettings | None = None) -> None:
+        """Stress control towards the isotropic state: every normal stress at p0 (Pa,
+        compression positive) and, with ``shear_free``, every shear stress at zero — the
+        cell then shears as well as stretches, so that no deviatoric stress is locked into
+        the packing (with the normal components alone, 2000 spheres kept q/p of 0.014–0.042
+        after compaction, 500 spheres 0.087; held at zero: 0.003–0.006)."""
+        if self.dim == 2:
+            normal, shear = COMPONENTS_2D[:2], COMPONENTS_2D[2:]
+        else:
+            normal, shear = ("11", "22", "33"), ("12", "13", "23")
+        stress = {c: p0 for c in normal}
+        if shear_free:
+            stress.update({c: 0.0 for c in shear})
+        self.control(stress=stress, servo=servo)
+
     def compact(self, p0: float, *, tol_stress: float = 0.005, tol_unbalanced: float = 0.01,
                 max_steps: int = 2_000_000, progress: bool = False,
-                servo: ServoSettings | None = None) -> str:
-        """Isotropic compaction (or swelling) to mean stress p0 (Pa) under stress control,
-        with ``servo`` (default the current one). ``dem.lab.samples.compact`` adds a fast
+                servo: ServoSettings | None = None, shear_free: bool = True) -> str:
+        """Isotropic compaction (or swelling) to mean stress p0 (Pa) under stress control
+        (``control_isotropic``), with ``servo`` (default the current one), until every
+        controlled stress is within ``tol_stress`` · p0 of its target and the unbalanced
+        force ratio is below ``tol_unbalanced``. ``dem.lab.samples.compact`` adds a fast
         approach from the gas."""
-        comps = COMPONENTS_2D[:2] if self.dim == 2 else ("11", "22", "33")
-        self.control(stress={c: p0 for c in comps}, servo=servo)
+        self.control_isotropic(p0, shear_free=shear_free, servo=servo)
         return self.run(max_steps, until=("equilibrium", tol_stress, tol_unbalanced),
                         progress=progress)
 

@@ -38,6 +38,7 @@ import numpy as np
 from ..engine import (Particles, ContactLaw, LinearNormal, CoulombTangential, Simulation,
                       ServoSettings)
 from .packing import random_packing
+from constitutive.paths import measure
 
 __all__ = ["uniform_radii", "mixture_radii", "generate", "make_law", "compact", "Sample",
            "prepare", "search_mu_prep", "densification_index", "void_ratio_bounds",
@@ -216,7 +217,7 @@ APPROACH_FRACTION = {3: 0.50, 2: 0.70}
 def compact(sim: Simulation, p0: float, *, tol_stress: float = 0.005,
             tol_unbalanced: float = 0.01, max_steps: int = 2_000_000,
             approach_inertia: float | None = 1e-2, approach_fraction: float | None = None,
-            progress: bool = False) -> int:
+            progress: bool = False, shear_free: bool = True) -> int:
     """Isotropic compaction (or swelling) of ``sim`` to mean stress p0 (Pa, > 0) under stress
     control; stops when every normal stress is within ``tol_stress`` · p0 of p0 and the
     unbalanced-force ratio is below ``tol_unbalanced``. Returns the steps used; raises
@@ -226,7 +227,11 @@ def compact(sim: Simulation, p0: float, *, tol_stress: float = 0.005,
     cap limits them, so the *approach* compresses the gas isotropically at the strain rate
     of inertia number ``approach_inertia`` (default 1e-2, ten times the usual cap) until
     the packing fraction reaches ``approach_fraction`` (default ``APPROACH_FRACTION``: 0.50
-    in 3D, 0.70 in 2D). The contact network then forms at the sample's own quasi-static
+    in 3D, 0.70 in 2D). The settling holds the shear stresses at zero too
+    (``shear_free``, see ``Simulation.control_isotropic``; the cell shears by up to ~1 %),
+    so that the sample is isotropic, not only its normal stresses; the equilibrium test
+    then covers them as well. ``shear_free=False`` servos the normal stresses only (the
+    behaviour before 2026-12-17). The contact network then forms at the sample's own quasi-static
     servo (``sim.servo``, I = 1e-3 by default). Jamming at the fast rate instead would make
     the void ratio depend on the rate: measured, e0 then stops growing monotonically with
     the preparation friction μ_prep. ``approach_inertia=None`` skips the approach.
@@ -254,8 +259,7 @@ def compact(sim: Simulation, p0: float, *, tol_stress: float = 0.005,
             sim.run(int(max_steps), until=("strain", "11", sim.strain()[0, 0] + eps),
                     callback=None if bar is None else bar.update)
     left = int(max_steps) - (sim.step - s0)
-    comps = ("11", "22") if sim.dim == 2 else ("11", "22", "33")
-    sim.control(stress={c: p0 for c in comps})  # as Simulation.compact, with our own bar
+    sim.control_isotropic(p0, shear_free=shear_free)  # as Simulation.compact, with our bar
     if bar is not None:
         bar.settle()
     status = "not run"
@@ -402,7 +406,8 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
             tol_stress: float = 0.005, tol_unbalanced: float = 0.01,
             max_steps: int = 2_000_000, servo: ServoSettings | None = None,
             inertia_prep: float = 1e-3, approach_inertia: float | None = 1e-2,
-            approach_fraction: float | None = None, threads: int | None = None, progress: bool = False) -> Sample:
+            approach_fraction: float | None = None, threads: int | None = None, progress: bool = False,
+            shear_free: bool = True) -> Sample:
     """Generate, compact isotropically to ``p0`` with friction ``mu_prep``, switch the
     friction to ``mu`` and mark the strain reference. Returns a :class:`Sample`.
 
@@ -418,6 +423,8 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
     servo : servo for the compaction; default gain 0.05 and max_rate from the inertia number
         ``inertia_prep``: max_rate = I_prep · √(p0/ρ) / d_mean (1/s; 3.07 1/s for the
         peri-triax scene at I_prep = 1e-3).
+    shear_free : hold the shear stresses at zero while settling (default), so that the
+        sample is isotropic: ``meta["eta0"]`` is its q/p (all six components).
     approach_inertia : the servo's rate cap while the gas is compressed towards p0 (see
         :func:`compact`; None: the whole compaction at ``inertia_prep``), up to the packing
         fraction ``approach_fraction``.
@@ -459,7 +466,8 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
                      servo=servo, threads=threads)
     steps = compact(sim, p0, tol_stress=tol_stress, tol_unbalanced=tol_unbalanced,
                     max_steps=max_steps, approach_inertia=approach_inertia,
-                    approach_fraction=approach_fraction, progress=progress)
+                    approach_fraction=approach_fraction, progress=progress,
+                    shear_free=shear_free)
     sim.set_friction(mu)
     sim.mark_reference()
     co = sim.coordination()
@@ -470,10 +478,11 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
                 safety=safety, seed=seed, method=method, packing_fraction=packing_fraction,
                 tol_stress=tol_stress, tol_unbalanced=tol_unbalanced,
                 approach_inertia=approach_inertia, approach_fraction=approach_fraction,
-                servo_prep=dict(gain=servo.gain, max_rate=servo.max_rate,
+                shear_free=shear_free, servo_prep=dict(gain=servo.gain, max_rate=servo.max_rate,
                                 smoothing=servo.smoothing),
                 compaction_steps=steps, e0=sim.void_ratio, porosity0=sim.porosity,
                 Z0=co["Z"], Zm0=co["Zm"], stress0=np.diag(sim.stress)[:dim].tolist(),
+                eta0=measure("eta", sim.stress, np.zeros((3, 3)), dim=dim),
                 mean_diameter=float(2 * sim.radius.mean()), threading=sim.threading())
     return Sample(sim, meta)
 

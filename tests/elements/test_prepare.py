@@ -16,6 +16,30 @@ def test_compaction_reaches_p0(sample3d, sample2d):
         assert np.max(np.abs(s.sim.strain())) < 1e-14            # reference marked
 
 
+def _offdiagonal(s):
+    sig = s.sim.stress
+    d = s.dim
+    return max(abs(sig[a, b]) for a in range(d) for b in range(d) if a != b) / 100e3
+
+
+def test_compaction_leaves_no_shear_stress(sample3d, sample2d):
+    # every shear stress is servo-held at zero and covered by the equilibrium test
+    # (tol_stress = 0.005 p0); with normal deviations within ±0.005 p0 as well, q/p is at
+    # most √(1.5 (3 (2/3 · 0.01)² + 6 · 0.005²)) ≈ 0.021 in 3D
+    for s in (sample3d, sample2d):
+        assert _offdiagonal(s) <= 0.005
+        assert s.meta["eta0"] <= 0.021
+        assert s.meta["shear_free"] is True
+
+
+def test_normal_servo_alone_locks_in_shear_stress():
+    # the behaviour before shear_free: only the normal stresses reach p0; a 200-sphere
+    # packing keeps shear stresses of several per cent of p0 (measured 0.05-0.24 q/p)
+    s = prepare(200, dim=3, p0=100e3, seed=7, shear_free=False)
+    assert _offdiagonal(s) > 0.005
+    assert np.allclose(s.sim.cell - np.diag(np.diag(s.sim.cell)), 0.0)
+
+
 def test_peri_triax_density(sample3d):
     # frictionless compaction gives a dense packing (issue: φ ≈ 0.646-0.65, Z ≈ 6.0-6.3
     # at N = 2000; 200 particles scatter more)
