@@ -3,8 +3,13 @@ kernels, the pair build, the servo, the step loop and ``Simulation``. It knows n
 paths, samples or fabric (those are ``dem.lab`` and ``dem.micro``).
 
 Importing it puts the omp threading layer before tbb in Numba's priority unless the user
-chose a layer (see ``dem.engine.threads`` for why).
+chose a layer (see ``dem.engine.threads`` for why), and first of all drops cached kernels
+compiled from other versions of these sources (``dem.engine.cache``).
 """
+from .cache import guard_engine as _guard_engine
+
+_guard_engine()
+
 from .bodies import Particles
 from .cell import box
 from .contact import (ContactLaw, LinearNormal, HertzNormal, CoulombTangential,
