@@ -98,6 +98,15 @@ def moduli(p, e, pr):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
+def _ratio_from_cone_axis(y, p, ip):
+    """r − α, the stress ratio s/p (ip = 1/p) measured from the cone's axis α (Voigt,
+    tensor shear components)."""
+    return ((y[0] - p) * ip - y[Y_AL], (y[1] - p) * ip - y[Y_AL + 1],
+            (y[2] - p) * ip - y[Y_AL + 2], y[3] * ip - y[Y_AL + 3],
+            y[4] * ip - y[Y_AL + 4], y[5] * ip - y[Y_AL + 5])
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def fcone(y, pr):
     """Normalised yield function f/p = ||r - alpha|| - sqrt(2/3) m, r = s/p (stress-ratio
     units, 0 on the cone, < 0 inside); 1.0 for p <= 0."""
@@ -105,12 +114,7 @@ def fcone(y, pr):
     if p <= 0.0:
         return 1.0
     ip = 1.0 / p
-    d0 = (y[0] - p) * ip - y[Y_AL]
-    d1 = (y[1] - p) * ip - y[Y_AL + 1]
-    d2 = (y[2] - p) * ip - y[Y_AL + 2]
-    d3 = y[3] * ip - y[Y_AL + 3]
-    d4 = y[4] * ip - y[Y_AL + 4]
-    d5 = y[5] * ip - y[Y_AL + 5]
+    d0, d1, d2, d3, d4, d5 = _ratio_from_cone_axis(y, p, ip)
     return (math.sqrt(d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (d3 * d3 + d4 * d4 + d5 * d5))
             - SQ23 * pr[Q_MCONE])
 
@@ -613,19 +617,9 @@ def _integrate(sig, sv, de, pr, sig_out, sv_out, D):
             break
     if not _finite(y):
         return NO_CONVERGENCE
-    dev = de[0] + de[1] + de[2]
-    for i in range(6):
-        sig_out[i] = y[Y_SIG + i]
-        sv_out[T_ALPHA + i] = y[Y_AL + i]
-        sv_out[T_Z + i] = y[Y_Z + i]
-        sv_out[T_F + i] = y[Y_F + i]
-        sv_out[T_EPS_P + i] = y[Y_EP + i]
-        sv_out[T_AIN + i] = ain[i]
-    sv_out[T_E] = (1.0 + sv[T_E]) * math.exp(-dev) - 1.0
-    sv_out[T_EVP] = y[Y_EP] + y[Y_EP + 1] + y[Y_EP + 2]
-    sv_out[T_EQP] = y[Y_EQ]
-    sv_out[T_NIT] = nsteps
-    sv_out[T_PLASTIC] = 1.0 if last_plastic else 0.0
+    _cp_out(y, ain, nsteps, last_plastic, sig_out, sv_out)
+    # the void ratio in closed form rather than the integrated one
+    sv_out[T_E] = (1.0 + sv[T_E]) * math.exp(-(de[0] + de[1] + de[2])) - 1.0
     _tangent(y, ain, pr, w, D, last_plastic)
     return OK
 
@@ -730,12 +724,7 @@ def _relax(y, evp0, dlt, pr):
     (z grew twice as fast as the converged explicit scheme's in a test path)."""
     p = (y[0] + y[1] + y[2]) / 3.0
     ip = 1.0 / p
-    d0 = (y[0] - p) * ip - y[Y_AL]
-    d1 = (y[1] - p) * ip - y[Y_AL + 1]
-    d2 = (y[2] - p) * ip - y[Y_AL + 2]
-    d3 = y[3] * ip - y[Y_AL + 3]
-    d4 = y[4] * ip - y[Y_AL + 4]
-    d5 = y[5] * ip - y[Y_AL + 5]
+    d0, d1, d2, d3, d4, d5 = _ratio_from_cone_axis(y, p, ip)
     nn = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (d3 * d3 + d4 * d4 + d5 * d5))
     if not nn > 0.0:
         return
@@ -920,19 +909,12 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
         p = (y[0] + y[1] + y[2]) / 3.0
         if not p > pmin:
             return LIQUEFIED, nit, True
-        if found:
-            if not _same_side(y, ntr):
-                return NO_CONVERGENCE, nit, True
-            if acc > dpmax or acca > damax:
-                return SPLIT, nit, True
-            _relax(y, evp0, dlt, pr)
-            return OK, nit, True
         # the corrections converge quadratically (|f| 5e-2, 7e-3, 4e-4, 3e-6, 1e-10 at a
         # typical 1e-4 increment): where the estimate of the next residual,
         # |f|^3/f_prev^2, is far below the tolerance, the state is accepted without
         # evaluating it (w, for the tangent, is that of the state one correction before:
         # a multiplier difference of ~1e-6 relative)
-        if fprev != 0.0 and abs(f) ** 3 <= 1e-2 * tol * fprev * fprev:
+        if found or (fprev != 0.0 and abs(f) ** 3 <= 1e-2 * tol * fprev * fprev):
             if not _same_side(y, ntr):
                 return NO_CONVERGENCE, nit, True
             if acc > dpmax or acca > damax:
@@ -1043,8 +1025,8 @@ def _keep(sig, sv, sig_out, sv_out):
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _cp_out(y, ain, nit, plastic, sig_out, sv_out):
-    """Every statev entry from the packed end state (e = (1 + e_n) exp(-d eps_v) - 1,
-    set by the predictor of each part)."""
+    """Every statev entry from the packed end state (in the cutting plane the void ratio
+    e = (1 + e_n) exp(-d eps_v) - 1 was set by the predictor of each part)."""
     for i in range(6):
         sig_out[i] = y[Y_SIG + i]
         sv_out[T_ALPHA + i] = y[Y_AL + i]

@@ -222,12 +222,11 @@ def test_simple_shear_kinematics_and_noncoaxial_angle_against_dem():
     assert band[0] < band[1] < band[2] < 0                 # decays with shear strain
 
 
-def test_stability_battery_10000_random_increments():
-    """10,000 random increments (log-uniform size 1e-6 to 1e-3, random directions incl.
-    shear and unloading) from 40 states reached along random strain paths at 30 kPa to
-    3 MPa, loose to dense: every point returns ok or LIQUEFIED, never a NaN, and the
-    ok points are inside or on the cone."""
-    rng = np.random.default_rng(7)
+def battery_inputs(seed=7, n=10000):
+    """n random increments (log-uniform size 1e-6 to 1e-3, random directions incl. shear
+    and unloading) from 40 states reached along random strain paths at 30 kPa to 3 MPa,
+    loose to dense (explicit scheme): (stress, statev, increments), soil convention."""
+    rng = np.random.default_rng(seed)
     S, V = [], []
     for k in range(40):
         p0 = 10 ** rng.uniform(np.log10(30e3), np.log10(3e6))
@@ -238,20 +237,31 @@ def test_stability_battery_10000_random_increments():
             if st != 0:
                 break
             sig, sv = s, v
-        S.append(sig); V.append(sv)
-    idx = rng.integers(0, 40, 10000)
-    sig = np.array(S)[idx]
-    sv = np.array(V)[idx]
-    dirn = rng.normal(size=(10000, 6))
+        S.append(sig)
+        V.append(sv)
+    idx = rng.integers(0, 40, n)
+    dirn = rng.normal(size=(n, 6))
     dirn /= np.linalg.norm(dirn, axis=1)[:, None]
-    de = dirn * 10 ** rng.uniform(-6, -3, 10000)[:, None]
-    r = update_batch(sig, sv, de, M, convention="soil", check=False)
+    de = dirn * 10 ** rng.uniform(-6, -3, n)[:, None]
+    return np.array(S)[idx], np.array(V)[idx], de
+
+
+def check_battery(model, r):
+    """Every point ok or LIQUEFIED (95 % ok), never a NaN, the ok points inside or on the
+    cone."""
     assert set(np.unique(r.status)) <= {K.OK, K.LIQUEFIED}
     assert np.mean(r.status == K.OK) > 0.95
     for a in (r.stress, r.statev, r.ddsdde):
         assert np.all(np.isfinite(a))
     ok = r.status == K.OK
-    assert np.all(M.yield_value(r.stress[ok], r.statev[ok]) <= 1e-8)
+    assert np.all(model.yield_value(r.stress[ok], r.statev[ok]) <= 1e-8)
+    return ok
+
+
+def test_stability_battery_10000_random_increments():
+    """``battery_inputs`` through the explicit scheme: ``check_battery``."""
+    sig, sv, de = battery_inputs()
+    check_battery(M, update_batch(sig, sv, de, M, convention="soil", check=False))
 
 
 def test_noncoaxiality_angles_closed_form():

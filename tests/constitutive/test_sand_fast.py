@@ -14,6 +14,7 @@ from constitutive.csl import friction_angle
 from constitutive.model import update, update_batch
 from constitutive.sand import DafaliasManzari, TOYOURA
 from test_integrators import _fd_tangent
+from test_sand import battery_inputs, check_battery
 
 M = TOYOURA
 CP = dataclasses.replace(TOYOURA, integrator="cutting_plane", cp_midpoint=False,
@@ -155,32 +156,9 @@ def test_stability_battery_10000_random_increments():
     below 1e-5 a median below 1e-5 and 99 % below 1e-3, for 1e-5 to 1e-4 a median below
     1e-3 and 99 % below 2e-2 (random directions turn the narrow cone: the first-order
     part of the return is the direction n taken from the trial state)."""
-    rng = np.random.default_rng(7)
-    S, V = [], []
-    for k in range(40):
-        p0 = 10 ** rng.uniform(np.log10(30e3), np.log10(3e6))
-        sig, sv = M.initial_state(p0=p0, e0=rng.uniform(0.6, 0.98))
-        d = rng.normal(size=6) * 1e-4
-        for _ in range(rng.integers(1, 30)):
-            s, v, _, st = update(sig, sv, d, M, convention="soil", check=False)
-            if st != 0:
-                break
-            sig, sv = s, v
-        S.append(sig)
-        V.append(sv)
-    idx = rng.integers(0, 40, 10000)
-    sig = np.array(S)[idx]
-    sv = np.array(V)[idx]
-    dirn = rng.normal(size=(10000, 6))
-    dirn /= np.linalg.norm(dirn, axis=1)[:, None]
-    de = dirn * 10 ** rng.uniform(-6, -3, 10000)[:, None]
+    sig, sv, de = battery_inputs()
     r = update_batch(sig, sv, de, CPD, convention="soil", check=False)
-    assert set(np.unique(r.status)) <= {K.OK, K.LIQUEFIED}
-    assert np.mean(r.status == K.OK) > 0.95
-    for a in (r.stress, r.statev, r.ddsdde):
-        assert np.all(np.isfinite(a))
-    ok = r.status == K.OK
-    assert np.all(CP.yield_value(r.stress[ok], r.statev[ok]) <= 1e-8)
+    ok = check_battery(CP, r)
     n = 3000
     ex = update_batch(sig[:n], sv[:n], de[:n], M, convention="soil", check=False)
     both = (ex.status == K.OK) & ok[:n]
