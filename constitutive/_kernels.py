@@ -72,6 +72,15 @@ def lode(x3, alpha):
     return g, 0.25 * g * (1.0 - a4) / den
 
 
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def voigt_square(s0, s1, s2, s3, s4, s5):
+    """The symmetric tensor s·s of a symmetric tensor s, both as Voigt components
+    (11, 22, 33, 12, 13, 23; tensor shear components)."""
+    return (s0 * s0 + s3 * s3 + s4 * s4, s3 * s3 + s1 * s1 + s5 * s5,
+            s4 * s4 + s5 * s5 + s2 * s2, s0 * s3 + s3 * s1 + s4 * s5,
+            s0 * s4 + s3 * s5 + s4 * s2, s3 * s4 + s1 * s5 + s5 * s2)
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def sin3theta_grad(s0, s1, s2, s3, s4, s5):
     """sin(3 theta) of a deviator (Voigt) and its gradient w.r.t. stress (tensor
@@ -80,12 +89,7 @@ def sin3theta_grad(s0, s1, s2, s3, s4, s5):
     if J2 <= 0.0:
         return 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     J3 = (s0 * (s1 * s2 - s5 * s5) - s3 * (s3 * s2 - s5 * s4) + s4 * (s3 * s5 - s1 * s4))
-    t0 = s0 * s0 + s3 * s3 + s4 * s4
-    t1 = s3 * s3 + s1 * s1 + s5 * s5
-    t2 = s4 * s4 + s5 * s5 + s2 * s2
-    t3 = s0 * s3 + s3 * s1 + s4 * s5
-    t4 = s0 * s4 + s3 * s5 + s4 * s2
-    t5 = s3 * s4 + s1 * s5 + s5 * s2
+    t0, t1, t2, t3, t4, t5 = voigt_square(s0, s1, s2, s3, s4, s5)
     J215 = J2 * math.sqrt(J2)
     x = C3 * J3 / J215
     if x >= 1.0:

@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 from ._kernels import (_FM, OK, NO_CONVERGENCE, BAD_INPUT, MAX_SUBSTEPS, LIQUEFIED,
-                       _finite, _iso_tangent, pegasus_step)
+                       _finite, _iso_tangent, pegasus_step, voigt_square)
 
 # ---------------------------------------------------------------- layouts
 (Q_G0, Q_NU, Q_M, Q_C, Q_LAMC, Q_EC0, Q_XI, Q_MCONE, Q_H0, Q_CH, Q_NB, Q_A0, Q_ND,
@@ -173,12 +173,7 @@ def _plastic(y, ain, pr, w):
     m = pr[Q_MCONE]
     n0, n1, n2, n3, n4, n5 = w[0], w[1], w[2], w[3], w[4], w[5]
     # n.n (Voigt) and tr n^3
-    q0 = n0 * n0 + n3 * n3 + n4 * n4
-    q1 = n3 * n3 + n1 * n1 + n5 * n5
-    q2 = n4 * n4 + n5 * n5 + n2 * n2
-    q3 = n0 * n3 + n3 * n1 + n4 * n5
-    q4 = n0 * n4 + n3 * n5 + n4 * n2
-    q5 = n3 * n4 + n1 * n5 + n5 * n2
+    q0, q1, q2, q3, q4, q5 = voigt_square(n0, n1, n2, n3, n4, n5)
     tn3 = q0 * n0 + q1 * n1 + q2 * n2 + 2.0 * (q3 * n3 + q4 * n4 + q5 * n5)
     c3 = min(max(SQ6 * tn3, -1.0), 1.0)
     g = 2.0 * c / ((1.0 + c) - (1.0 - c) * c3)

@@ -58,19 +58,26 @@ def test_isotropic_compression_is_elastic_and_integrates_dp_K_deps():
     assert ref == pytest.approx(800e3, rel=2e-4)
 
 
+def tangent_errors(model, sig, sv, dirn, mags):
+    """Largest entry of |D_fd − D| / max |D_fd| for increments dirn · mag: the returned
+    tangent against the central-difference Jacobian of the update (step mag/100)."""
+    errs = []
+    for mag in mags:
+        d0 = dirn * mag
+        D = update(sig, sv, d0, model, convention="soil").ddsdde
+        Dfd = _fd_tangent(model, sig, sv, d0, mag * 1e-2)
+        errs.append(np.abs(Dfd - D).max() / np.abs(Dfd).max())
+    return errs
+
+
 def test_tangent_against_finite_differences():
     """The continuum tangent is the limit of the update's finite-difference Jacobian as
     the increment shrinks: the difference falls in proportion to the increment (first
     order), to below 1 % at 1e-7 strain."""
     sig, sv = _on_cone()
-    errs = []
     rng = np.random.default_rng(2)
     dirn = np.array([-0.5, -0.5, 1.0, 0, 0, 0]) + 0.3 * rng.normal(size=6)
-    for mag in (1e-6, 1e-7):
-        d0 = dirn * mag
-        D = update(sig, sv, d0, M, convention="soil").ddsdde
-        Dfd = _fd_tangent(M, sig, sv, d0, mag * 1e-2)
-        errs.append(np.abs(Dfd - D).max() / np.abs(Dfd).max())
+    errs = tangent_errors(M, sig, sv, dirn, (1e-6, 1e-7))
     assert errs[1] < 1e-2
     assert 5 < errs[0] / errs[1] < 20
 

@@ -14,7 +14,7 @@ from constitutive.csl import friction_angle
 from constitutive.model import update, update_batch
 from constitutive.sand import DafaliasManzari, TOYOURA
 from test_integrators import _fd_tangent
-from test_sand import battery_inputs, check_battery
+from test_sand import battery_inputs, check_battery, tangent_errors
 
 M = TOYOURA
 CP = dataclasses.replace(TOYOURA, integrator="cutting_plane", cp_midpoint=False,
@@ -72,12 +72,7 @@ def test_continuum_tangent_against_finite_differences():
     sig, sv = _loaded_on_cone()
     rng = np.random.default_rng(2)
     dirn = TC + 0.3 * rng.normal(size=6)
-    errs = []
-    for mag in (1e-7, 1e-8):
-        d0 = dirn * mag
-        D = update(sig, sv, d0, CP, convention="soil").ddsdde
-        Dfd = _fd_tangent(CP, sig, sv, d0, mag * 1e-2)
-        errs.append(np.abs(Dfd - D).max() / np.abs(Dfd).max())
+    errs = tangent_errors(CP, sig, sv, dirn, (1e-7, 1e-8))
     assert errs[1] < 5e-3
     assert 5 < errs[0] / errs[1] < 20
     de = 1e-4 * dirn
