@@ -73,15 +73,7 @@ def compact_clumps(sim: Simulation, p0: float, *, approach_fraction: float | Non
     s0 = sim.step
     phi1 = (_samples.APPROACH_FRACTION[sim.dim] - 0.05 if approach_fraction is None
             else approach_fraction)
-    if not (0 < phi1 < 1):
-        raise ValueError(f"approach_fraction must be in (0, 1), got {approach_fraction!r}")
-    phi0 = 1.0 - sim.porosity
-    if phi0 < phi1:
-        rate = _samples.servo_rate_for_inertia(sim, p0, approach_inertia)
-        comps = ("11", "22") if sim.dim == 2 else ("11", "22", "33")
-        eps = math.log(phi1 / phi0) / sim.dim
-        sim.control(strain_rate={k: rate for k in comps})
-        sim.run(int(max_steps), until=("strain", "11", sim.strain()[0, 0] + eps))
+    _samples.approach(sim, p0, phi1, approach_inertia, max_steps=max_steps)
     left = int(max_steps) - (sim.step - s0)
     _samples.compact(sim, p0, tol_stress=tol_stress, tol_unbalanced=tol_unbalanced,
                      max_steps=max(left, 1), approach_inertia=None)

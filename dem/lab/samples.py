@@ -209,9 +209,51 @@ def body_scale(sim: Simulation) -> tuple[float, float]:
     return float(d.mean()), float(rho.mean())
 
 
-#: packing fraction up to which the gas is compressed fast (below random loose packing of
-#: frictional spheres, ~0.55, and disks, ~0.76, so no contact network forms at that rate)
+#: packing fraction up to which the gas is compressed fast: below the jamming fraction of the
+#: preparation friction, so that the load-bearing network forms later, at the quasi-static
+#: rate (the fast gas collides: Z ≈ 1.6 at 0.50 with μ = 1, 2.3 at 0.57 frictionless, with
+#: 0.01–0.25 p0 of collisional stress; jammed would be Z ≈ 4 and 6). Frictional spheres
+#: jam down to random loose packing, ~0.55 (Silbert 2010, Soft Matter 6, 2918; Jerkins et
+#: al. 2008, PRL 101, 018301: 0.550), disks ~0.76: 0.50 and 0.70 (``APPROACH_FRACTION``).
+#: Frictionless spheres jam only at random close packing, ~0.64 (O'Hern et al. 2003, PRE
+#: 68, 011306): their approach goes on to 0.57 (``APPROACH_FRACTION_FRICTIONLESS``;
+#: measured, N = 2000, seeds 0-5: 23 % fewer compaction steps, the same mean e0).
 APPROACH_FRACTION = {3: 0.50, 2: 0.70}
+APPROACH_FRACTION_FRICTIONLESS = {3: 0.57, 2: 0.70}
+
+
+def approach_fraction_for(dim: int, mu: float) -> float:
+    """The default packing fraction at which the fast approach of :func:`compact` stops
+    for contact friction ``mu`` (the preparation friction μ_prep)."""
+    table = APPROACH_FRACTION_FRICTIONLESS if mu == 0.0 else APPROACH_FRACTION
+    return table[dim]
+
+
+def _check_fraction(phi):
+    if not (0 < phi < 1):
+        raise ValueError(f"approach_fraction must be in (0, 1), got {phi!r}")
+
+
+def approach(sim: Simulation, p0: float, fraction: float, inertia: float = 1e-2, *,
+             max_steps: int = 2_000_000, bar=None) -> int:
+    """Compress the gas of ``sim`` isotropically, under strain-rate control at the rate of
+    inertia number ``inertia`` for the pressure p0 (Pa; :func:`servo_rate_for_inertia`),
+    until its packing fraction is ``fraction`` (nothing to do when it is already as
+    dense). Returns the steps used. The first stage of :func:`compact`, and of
+    ``clump_packing.compact_clumps``; ``bar``: a :class:`CompactionBar` or None."""
+    _check_fraction(fraction)
+    rate = servo_rate_for_inertia(sim, p0, inertia)
+    s0 = sim.step
+    phi0 = 1.0 - sim.porosity
+    if phi0 < fraction:
+        comps = ("11", "22") if sim.dim == 2 else ("11", "22", "33")
+        eps = math.log(fraction / phi0) / sim.dim   # per axis, compression positive
+        sim.control(strain_rate={c: rate for c in comps})
+        if bar is not None:
+            bar.approach(sim.strain()[0, 0], eps)
+        sim.run(int(max_steps), until=("strain", "11", sim.strain()[0, 0] + eps),
+                callback=None if bar is None else bar.update)
+    return sim.step - s0
 
 
 def compact(sim: Simulation, p0: float, *, tol_stress: float = 0.005,
@@ -226,8 +268,9 @@ def compact(sim: Simulation, p0: float, *, tol_stress: float = 0.005,
     Two stages. From the random gas most steps are contact-free and only the servo's rate
     cap limits them, so the *approach* compresses the gas isotropically at the strain rate
     of inertia number ``approach_inertia`` (default 1e-2, ten times the usual cap) until
-    the packing fraction reaches ``approach_fraction`` (default ``APPROACH_FRACTION``: 0.50
-    in 3D, 0.70 in 2D). The settling holds the shear stresses at zero too
+    the packing fraction reaches ``approach_fraction`` (default
+    :func:`approach_fraction_for` the current friction: 0.50 in 3D, 0.70 in 2D; 0.57 for
+    frictionless spheres, which jam only near 0.64). The settling holds the shear stresses at zero too
     (``shear_free``, see ``Simulation.control_isotropic``; the cell shears by up to ~1 %),
     so that the sample is isotropic, not only its normal stresses; the equilibrium test
     then covers them as well. ``shear_free=False`` servos the normal stresses only (the
@@ -245,19 +288,13 @@ def compact(sim: Simulation, p0: float, *, tol_stress: float = 0.005,
     s0 = sim.step
     bar = CompactionBar(sim, p0, tol_stress, tol_unbalanced) if progress else None
     if approach_inertia is not None:
-        phi1 = APPROACH_FRACTION[sim.dim] if approach_fraction is None else approach_fraction
-        if not (0 < phi1 < 1):
-            raise ValueError(f"approach_fraction must be in (0, 1), got {approach_fraction!r}")
-        phi0 = 1.0 - sim.porosity
-        rate = servo_rate_for_inertia(sim, p0, approach_inertia)
-        if phi0 < phi1 and rate > sim.servo.max_rate and np.all(np.diag(sim.stress) < tol_stress * p0):
-            comps = ("11", "22") if sim.dim == 2 else ("11", "22", "33")
-            eps = math.log(phi1 / phi0) / sim.dim   # per axis, compression positive
-            sim.control(strain_rate={c: rate for c in comps})
-            if bar is not None:
-                bar.approach(sim.strain()[0, 0], eps)
-            sim.run(int(max_steps), until=("strain", "11", sim.strain()[0, 0] + eps),
-                    callback=None if bar is None else bar.update)
+        phi1 = (approach_fraction_for(sim.dim, sim.law.mu) if approach_fraction is None
+                else approach_fraction)
+        _check_fraction(phi1)
+        # worth it only from a gas (no stress yet) and above the servo's own rate cap
+        if (servo_rate_for_inertia(sim, p0, approach_inertia) > sim.servo.max_rate
+                and np.all(np.diag(sim.stress) < tol_stress * p0)):
+            approach(sim, p0, phi1, approach_inertia, max_steps=max_steps, bar=bar)
     left = int(max_steps) - (sim.step - s0)
     sim.control_isotropic(p0, shear_free=shear_free)  # as Simulation.compact, with our bar
     if bar is not None:

@@ -148,3 +148,22 @@ def test_servo_rate_for_inertia_checks_and_value():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ValueError, match="p0"):
             servo_rate_for_inertia(s.sim, bad, 1e-3)
+
+
+@pytest.mark.parametrize("mu, z_max", [(0.0, 3.0), (1.0, 2.0)])
+def test_fast_approach_stops_before_jamming(mu, z_max):
+    # the premise of the approach fractions (0.57 frictionless, 0.50 frictional spheres):
+    # compressed at I = 1e-2 up to them, the gas is far from jammed — its collisions give
+    # a coordination number well below jamming's (isostatic 2d = 6 frictionless, about 4
+    # with friction; measured 2.3 and 1.6 at N = 400 and 2000), so the load-bearing
+    # network forms later, at the servo's quasi-static rate
+    from dem.lab.samples import approach, approach_fraction_for
+    from dem import Simulation
+    parts, cell = generate(400, dim=3, seed=3, radius_range=(0.7e-3, 1.3e-3))
+    sim = Simulation(parts, cell, make_law(1e5, 0.75e5, mu), local_damping=0.2, dt=1.5076e-6)
+    phi = approach_fraction_for(3, mu)
+    assert phi == (0.57 if mu == 0.0 else 0.50)
+    assert approach(sim, 100e3, phi, 1e-2) > 0
+    assert 1 - sim.porosity == pytest.approx(phi, abs=2e-3)
+    assert sim.coordination()["Z"] < z_max
+    assert np.max(np.diag(sim.stress)) < 0.5 * 100e3

@@ -1,0 +1,123 @@
+"""Speed of the working tree relative to an older commit, measured in the same minutes.
+
+    python benchmarks/relative_speed.py --base c902def [--bench dem|constitutive|both]
+        [--rounds 5] [--json]
+
+Absolute speed targets were set on whatever machine their author had; on another machine
+(or on a shared virtual machine whose speed drifts by ±30 % within seconds, as the 2-core
+EPYC of 2026-12-17 did) only a comparison with the code the target was measured on, run
+here and now, says whether the target's ratio is met. This script makes a detached git
+worktree of ``--base`` (kept under ``benchmarks/.cache/worktrees`` for the next call), then
+runs the *base tree's own* benchmark script and the current tree's one in alternating
+subprocesses (the order swaps every round, so a drift in host speed hits both equally),
+each with its own Numba cache and one thread:
+
+* ``dem``: ``dem_throughput.py --n 2000 --steps 2000 --threads 1 --repeat 3`` → key
+  ``particle_steps_per_s`` (the first call in a tree also compacts and caches its packing:
+  about a minute for an old tree);
+* ``constitutive``: ``constitutive_speed.py --n 20000 --repeat 5`` → the ``implicit_*_1t``
+  keys (and ``cutting_plane_sand_1t`` where the base has it).
+
+Prints, per key, both trees' best and median over the rounds and their ratios
+(current / base; > 1 is faster now). Threading layer: ``NUMBA_THREADING_LAYER`` if set,
+else ``omp`` (old trees slow down under Debian's TBB, issue 8); the figures are one-thread
+figures, so the layer matters only for the launch of the batch kernels.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+BENCHES = {
+    "dem": (["benchmarks/dem_throughput.py", "--n", "2000", "--steps", "2000", "--threads", "1",
+             "--repeat", "3", "--json"], lambda d: {"particle_steps_per_s": d["particle_steps_per_s"]}),
+    "constitutive": (["benchmarks/constitutive_speed.py", "--n", "20000", "--repeat", "5", "--json"],
+                     lambda d: {k: v for k, v in d["updates_per_s"].items()
+                                if k.endswith("_1t") and (k.startswith("implicit_")
+                                                          or k.startswith("cutting_plane_sand"))}),
+}
+
+
+def worktree(base: str, cache: Path) -> Path:
+    """A detached worktree of ``base`` (a commit, tag or branch), made once."""
+    try:
+        sha = subprocess.run(["git", "rev-parse", "--verify", f"{base}^{{commit}}"], cwd=ROOT,
+                             check=True, capture_output=True, text=True).stdout.strip()
+    except (subprocess.CalledProcessError, FileNotFoundError) as exc:
+        raise ValueError(f"--base must name a commit of this git checkout, got {base!r}") from exc
+    path = cache / "worktrees" / sha[:12]
+    if not (path / "benchmarks").is_dir():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        subprocess.run(["git", "worktree", "add", "--detach", str(path), sha], cwd=ROOT,
+                       check=True, capture_output=True)
+    return path
+
+
+def measure(tree: Path, bench: str, cache: Path) -> dict:
+    """One subprocess of ``bench`` in ``tree``: the keys of its JSON line."""
+    args, pick = BENCHES[bench]
+    env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_NUM_THREADS="1",
+               NUMBA_CACHE_DIR=str(cache / "numba" / tree.name))
+    env.setdefault("NUMBA_THREADING_LAYER", "omp")
+    out = subprocess.run([sys.executable, *args], cwd=tree, env=env, capture_output=True,
+                         text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"{bench} benchmark failed in {tree}:\n{out.stderr[-2000:]}")
+    line = [ln for ln in out.stdout.splitlines() if ln.startswith("{")][-1]
+    return pick(json.loads(line))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--base", required=True, help="commit to compare with (e.g. c902def)")
+    ap.add_argument("--bench", default="both", choices=("dem", "constitutive", "both"))
+    ap.add_argument("--rounds", type=int, default=5, help="alternations per benchmark (>= 1)")
+    ap.add_argument("--cache", default=str(HERE / ".cache"))
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    if a.rounds < 1:
+        raise ValueError(f"--rounds must be >= 1, got {a.rounds}")
+    cache = Path(a.cache).resolve()
+    trees = {"base": worktree(a.base, cache), "current": ROOT}
+    benches = ["dem", "constitutive"] if a.bench == "both" else [a.bench]
+    load0 = os.getloadavg()[0]
+    result = {"base": a.base, "rounds": a.rounds,
+              "layer": os.environ.get("NUMBA_THREADING_LAYER", "omp"), "figures": {}}
+    for bench in benches:
+        samples = {"base": [], "current": []}
+        for r in range(a.rounds):
+            order = ("base", "current") if r % 2 == 0 else ("current", "base")
+            for who in order:
+                samples[who].append(measure(trees[who], bench, cache))
+        keys = sorted(set(samples["base"][0]) & set(samples["current"][0]))
+        for k in keys:
+            b = [s[k] for s in samples["base"]]
+            c = [s[k] for s in samples["current"]]
+            result["figures"][k] = {
+                "base_best": round(max(b)), "current_best": round(max(c)),
+                "base_median": round(statistics.median(b)),
+                "current_median": round(statistics.median(c)),
+                "ratio_best": round(max(c) / max(b), 3),
+                "ratio_median": round(statistics.median(c) / statistics.median(b), 3)}
+    result["loadavg"] = [round(load0, 2), round(os.getloadavg()[0], 2)]
+    if a.json:
+        print(json.dumps(result))
+    else:
+        for k, v in result["figures"].items():
+            print(f"{k:>28s}  base {v['base_best']:>10d}  now {v['current_best']:>10d}  "
+                  f"×{v['ratio_best']:.2f} (medians ×{v['ratio_median']:.2f})")
+        print(f"load average {result['loadavg']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
