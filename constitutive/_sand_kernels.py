@@ -132,13 +132,14 @@ def _elastic_rate(y, de, G, K, dy):
     dy[Y_E] = -(1.0 + y[Y_E]) * dev
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
-def _plastic(y, ain, pr, w):
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
+def _plastic(y, ain, pr, w, stiff=True):
     """Everything of the plastic rate equations at state y that does not depend on the
     strain increment, written into the work vector w:
     w[0:6] n, w[6:12] R' (deviatoric flow), w[12:18] alpha_b - alpha, w[18] D, w[19] N,
     w[20] K_p, w[21] h, w[22] G, w[23] K, w[24] psi, w[25] (alpha - alpha_in):n,
-    w[26] R':n, w[27] the stiffness of the cone direction (see the end), w[28] ||r - alpha||.
+    w[26] R':n, w[27] the stiffness of the cone direction (see the end; only if ``stiff``:
+    the explicit scheme's step bound), w[28] ||r - alpha||.
     Dafalias & Manzari (2004): n = (r - alpha)/||r - alpha||, cos 3theta = sqrt6 tr n^3,
     g = 2c/((1 + c) - (1 - c) cos 3theta); alpha^b,d = sqrt(2/3)(g M exp(-+n_b,d psi) - m) n
     (eq. 19); K_p = 2/3 p h (alpha^b - alpha):n with h = b0/((alpha - alpha_in):n),
@@ -186,10 +187,10 @@ def _plastic(y, ain, pr, w):
     for i in range(6):
         ain_n += (1.0 if i < 3 else 2.0) * ain[i] * w[i]
     a_ain = an - ain_n
-    b0 = pr[Q_G0] * pr[Q_H0] * (1.0 - pr[Q_CH] * e) / sp
-    # at a load reversal (alpha - alpha_in):n -> 0+ and h -> infinity: the response is
-    # elastic at first (the paper's intent); the floor only keeps h finite
-    h = b0 / max(a_ain, 1e-12)
+    # h = b0/((alpha - alpha_in):n) with b0 = G0 h0 (1 - c_h e)/sqrt(p/p_a). At a load
+    # reversal (alpha - alpha_in):n -> 0+ and h -> infinity: the response is elastic at
+    # first (the paper's intent); the floor only keeps h finite
+    h = pr[Q_G0] * pr[Q_H0] * (1.0 - pr[Q_CH] * e) / (sp * max(a_ain, 1e-12))
     Kp = 2.0 / 3.0 * p * h * (ab - an)
     Ad = pr[Q_A0] * (1.0 + max(zn, 0.0))
     D = Ad * (ad - an)
@@ -220,7 +221,9 @@ def _plastic(y, ain, pr, w):
     w[26] = B - C * tn3          # R':n (the fabric term is orthogonal to n)
     # decay rate, per unit plastic multiplier, of a deviation of n from its direction:
     # through alpha_b = |alpha_b| n in d alpha and through R' in d sigma (both ~ 1/cone)
-    w[27] = (2.0 / 3.0 * h * abs(ab) + 2.0 * G * (abs(B) + abs(C) + abs(kF)) / p) / (SQ23 * m)
+    if stiff:
+        w[27] = ((2.0 / 3.0 * h * abs(ab) + 2.0 * G * (abs(B) + abs(C) + abs(kF)) * ip)
+                 / (SQ23 * m))
     return True
 
 
@@ -238,7 +241,7 @@ def _loading(w, de):
     return num, den
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _plastic_rate(y, w, de, L, pr, dy):
     """Rates for a plastic increment with loading index L > 0 (w from :func:`_plastic`):
     d eps^p = L (R' + D/3 I); d sigma = E:(d eps - d eps^p); d alpha = L 2/3 h
@@ -266,6 +269,20 @@ def _plastic_rate(y, w, de, L, pr, dy):
     dy[Y_EQ] = L * SQ23 * math.sqrt(_dd(w, 6, w, 6))
 
 
+# :func:`_plastic` and :func:`_plastic_rate` are inlined into the cutting-plane return,
+# which is bound by their calls (each passes its arrays as 7 words on the stack); every
+# inlined copy costs compile time, so the explicit scheme, whose substeps cost ~10x a
+# call, and the return's cold paths call them through these
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _plastic_call(y, ain, pr, w):
+    return _plastic(y, ain, pr, w)
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _plastic_rate_call(y, w, de, L, pr, dy):
+    _plastic_rate(y, w, de, L, pr, dy)
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _rate(y, ain, de, pr, w, dy):
     """Rate of the state for strain ``de`` at y: plastic if the state is on the cone and
@@ -273,10 +290,10 @@ def _rate(y, ain, de, pr, w, dy):
     p = (y[0] + y[1] + y[2]) / 3.0
     if not p > 0.0:
         return -1
-    if fcone(y, pr) >= -pr[Q_FTOL] and _plastic(y, ain, pr, w):
+    if fcone(y, pr) >= -pr[Q_FTOL] and _plastic_call(y, ain, pr, w):
         num, den = _loading(w, de)
         if num > 0.0 and den > 0.0:
-            _plastic_rate(y, w, de, num / den, pr, dy)
+            _plastic_rate_call(y, w, de, num / den, pr, dy)
             return 1
         G, K = w[22], w[23]
     else:
@@ -375,7 +392,7 @@ def _pack(sig, sv, y, ain):
     y[Y_EQ] = sv[T_EQP]
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _tangent_w(w, D):
     """D <- E - (E:R)(df/dsigma:E)/(K_p + df/dsigma:E:R) with everything from the work
     vector w of :func:`_plastic` (E of w's G, K); E alone if the denominator is <= 0."""
@@ -396,7 +413,7 @@ def _tangent_w(w, D):
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _tangent(y, ain, pr, w, D, plastic):
     """Continuum tangent at y: E, or E - (E:R)(df/dsigma:E)/(K_p + df/dsigma:E:R)."""
-    if plastic and _plastic(y, ain, pr, w):
+    if plastic and _plastic_call(y, ain, pr, w):
         _tangent_w(w, D)
         return
     p = (y[0] + y[1] + y[2]) / 3.0
@@ -491,13 +508,13 @@ def _integrate(sig, sv, de, pr, sig_out, sv_out, D):
         num = den = 0.0
         on = f0 >= -FTOL
         if on:
-            if _plastic(y, ain, pr, w):
+            if _plastic_call(y, ain, pr, w):
                 # load reversal (Dafalias & Manzari 2004): alpha_in <- alpha when
                 # (alpha - alpha_in):n < 0
                 if w[25] < 0.0:
                     for i in range(6):
                         ain[i] = y[Y_AL + i]
-                    _plastic(y, ain, pr, w)
+                    _plastic_call(y, ain, pr, w)
                 num, den = _loading(w, dsub)
                 unloading = num <= 0.0
                 if den <= 0.0 and num > 0.0:
@@ -522,7 +539,7 @@ def _integrate(sig, sv, de, pr, sig_out, sv_out, D):
             if z > 1.5 and k < 50:
                 k += max(1, int(math.log2(z / 1.5)) + 1)
                 continue
-            _plastic_rate(y, w, dsub, num / den, pr, d1)
+            _plastic_rate_call(y, w, dsub, num / den, pr, d1)
             r1 = 1
         else:
             r1 = _rate(y, ain, dsub, pr, w, d1)
@@ -538,10 +555,10 @@ def _integrate(sig, sv, de, pr, sig_out, sv_out, D):
             continue
         if r1 == 1:
             # the second stage stays on the plastic branch (same loading process)
-            if _plastic(y2, ain, pr, w2):
+            if _plastic_call(y2, ain, pr, w2):
                 num, den = _loading(w2, dsub)
                 if num > 0.0 and den > 0.0:
-                    _plastic_rate(y2, w2, dsub, num / den, pr, d2)
+                    _plastic_rate_call(y2, w2, dsub, num / den, pr, d2)
                 else:
                     _elastic_rate(y2, dsub, w2[22], w2[23], d2)
             else:
@@ -620,36 +637,44 @@ def _integrate(sig, sv, de, pr, sig_out, sv_out, D):
 
 
 # ---------------------------------------------------------------- cutting plane
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _line_root(y, dy, dl, tol, rc, ntr):
     """The multiplier dl that puts y + dl dy on the cone: Newton on the scalar
     F(dl) = ||s - p alpha|| - sqrt(2/3) m p along the line (s - p alpha is quadratic in
-    dl: a few dot products per iteration, no flow quantities), from the estimate ``dl``.
+    dl: its square norm a quartic, no flow quantities), from the estimate ``dl``.
     Returns (dl, found). Not found where the line misses the cone (the normal turns
     during the return); then dl is the iterate nearest to the cone on the near side of
     the cone axis ((s - p alpha):n_trial > 0; the quadratic's second root lies beyond
     the axis), or the estimate if none was, for the corrections that follow."""
     p = (y[0] + y[1] + y[2]) / 3.0
     dp = (dy[0] + dy[1] + dy[2]) / 3.0
-    dl0 = dl
-    best = dl0
+    # x(dl) = s - p alpha = u + dl v + dl^2 t: ||x||^2 (quartic) and x:n_trial
+    # (quadratic) from nine dot products once, the Newton iterations scalar
+    uu = uv = vv = ut = vt = tt = un = vn = tn = 0.0
+    for i in range(6):
+        c2 = 1.0 if i < 3 else 2.0
+        ai = y[Y_AL + i] + (1.0 if i < 3 else 0.0)
+        ui = y[i] - p * ai
+        vi = dy[i] - dp * ai - p * dy[Y_AL + i]
+        ti = -dp * dy[Y_AL + i]
+        uu += c2 * ui * ui
+        uv += c2 * ui * vi
+        vv += c2 * vi * vi
+        ut += c2 * ui * ti
+        vt += c2 * vi * ti
+        tt += c2 * ti * ti
+        un += c2 * ui * ntr[i]
+        vn += c2 * vi * ntr[i]
+        tn += c2 * ti * ntr[i]
+    a2 = vv + 2.0 * ut
+    best = dl
     fbest = math.inf
     for k in range(8):
         pc = p + dl * dp
-        xx = 0.0
-        xd = 0.0
-        xn = 0.0
-        for i in range(6):
-            c2 = 1.0 if i < 3 else 2.0
-            ai = y[Y_AL + i] + dl * dy[Y_AL + i]
-            xi = y[i] + dl * dy[i] - pc * ai
-            di = dy[i] - dp * ai - pc * dy[Y_AL + i]
-            if i < 3:
-                xi -= pc
-                di -= dp
-            xx += c2 * xi * xi
-            xd += c2 * xi * di
-            xn += c2 * xi * ntr[i]
+        xx = uu + dl * (2.0 * uv + dl * (a2 + dl * (2.0 * vt + dl * tt)))
+        # x:x' = (||x||^2)'/2
+        xd = uv + dl * (a2 + dl * (3.0 * vt + dl * 2.0 * tt))
+        xn = un + dl * (vn + dl * tn)
         nx = math.sqrt(xx)
         F = nx - rc * pc
         near = xn > 0.0 and dl > 0.0
@@ -658,10 +683,11 @@ def _line_root(y, dy, dl, tol, rc, ntr):
         if near and abs(F) < fbest:
             fbest = abs(F)
             best = dl
-        dF = xd / nx - rc * dp
-        if not dF < 0.0:
+        # F' = x:x'/||x|| - rc dp, as nx F' to keep one division
+        dFn = xd - rc * dp * nx
+        if not dFn < 0.0:
             break
-        dl -= F / dF
+        dl -= F * nx / dFn
     return best, False
 
 
@@ -707,7 +733,7 @@ def _advance(y, out, dy, dl):
             out[i] = y[i]
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _relax(y, evp0, dlt, pr):
     """z and F at the end of a return, from their start values in y, the net plastic
     volumetric strain of the return (trace of eps^p minus ``evp0``) and its net
@@ -725,8 +751,12 @@ def _relax(y, evp0, dlt, pr):
         return
     inn = 1.0 / nn
     devp = y[Y_EP] + y[Y_EP + 1] + y[Y_EP + 2] - evp0
-    ez = math.exp(-pr[Q_CZ] * max(-devp, 0.0))
-    eF = math.exp(-pr[Q_CF] * dlt)
+    # exp(0) = 1 without the call: z is fixed while the return contracts, and F is
+    # without its rate c_F = 0 (the coaxial default)
+    xz = pr[Q_CZ] * max(-devp, 0.0)
+    ez = math.exp(-xz) if xz != 0.0 else 1.0
+    xF = pr[Q_CF] * dlt
+    eF = math.exp(-xF) if xF != 0.0 else 1.0
     zm = pr[Q_ZMAX]
     dn = (d0, d1, d2, d3, d4, d5)
     for i in range(6):
@@ -805,12 +835,12 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
     damax = pr[Q_CPDP] if can_split else math.inf
     acca = 0.0
     p = (y[0] + y[1] + y[2]) / 3.0
-    if not _plastic(y, ain, pr, w):
+    if not _plastic(y, ain, pr, w, False):
         return NO_CONVERGENCE, 0, False
     if w[25] < 0.0:
         for i in range(6):
             ain[i] = y[Y_AL + i]
-        _plastic(y, ain, pr, w)
+        _plastic_call(y, ain, pr, w)
     for i in range(6):
         ntr[i] = w[i]
     tol = pr[Q_CPTOL]
@@ -819,13 +849,16 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
     f = w[28] - rc
     den = w[20] + 2.0 * w[22] * w[26] - w[23] * w[18] * w[19]
     nit = 0
+    # dy holds the rates of the trial state (those of the first plain correction)
+    rates_of_y = False
     if mid and f > tol and den > 0.0:
         _plastic_rate(y, w, zero, 1.0, pr, dy)
+        rates_of_y = True
         dl0 = p * f / den
         _advance(y, ym, dy, 0.5 * dl0)
         for i in range(6):
             s0[i] = dl0 * dy[i]
-        if (ym[0] + ym[1] + ym[2]) > 3.0 * pmin and _plastic(ym, ain, pr, wm):
+        if (ym[0] + ym[1] + ym[2]) > 3.0 * pmin and _plastic(ym, ain, pr, wm, False):
             ab_n = 0.0
             rn = 0.0
             for i in range(6):
@@ -835,8 +868,11 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
             den1 = (2.0 * wm[22] * rn - w[19] * wm[23] * wm[18]
                     + p * 2.0 / 3.0 * wm[21] * ab_n)
             if den1 > 0.0:
-                _plastic_rate(ym, wm, zero, 1.0, pr, dy)
-                dl, found = _line_root(y, dy, p * f / den1, tol, rc, ntr)
+                # the midpoint's rates overwrite ym (only wm is needed from it): dy keeps
+                # the trial's, the first plain correction's if the midpoint's line misses
+                dym = ym
+                _plastic_rate(ym, wm, zero, 1.0, pr, dym)
+                dl, found = _line_root(y, dym, p * f / den1, tol, rc, ntr)
             else:
                 found = False
             if found:
@@ -844,18 +880,18 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
                 ns = 0.0
                 for i in range(6):
                     c2 = 1.0 if i < 3 else 2.0
-                    es += c2 * (s0[i] - dl * dy[i]) ** 2
+                    es += c2 * (s0[i] - dl * dym[i]) ** 2
                     ns += c2 * y[i] * y[i]
                 if can_split and es > pr[Q_CPETOL] ** 2 * ns:
                     return SPLIT, 1, True
-                _advance(y, y, dy, dl)
+                _advance(y, y, dym, dl)
                 y[Y_E] = e1
                 nit = 1
                 p = (y[0] + y[1] + y[2]) / 3.0
                 if not p > pmin:
                     return LIQUEFIED, nit, True
-                acc += abs(dl) * math.sqrt(_dd(dy, 0, dy, 0))
-                acca += abs(dl) * math.sqrt(_dd(dy, Y_AL, dy, Y_AL))
+                acc += abs(dl) * math.sqrt(_dd(dym, 0, dym, 0))
+                acca += abs(dl) * math.sqrt(_dd(dym, Y_AL, dym, Y_AL))
                 if acc > dpmax or acca > damax:
                     return SPLIT, nit, True
                 # on the cone by construction: no evaluation at the end state; the
@@ -886,7 +922,9 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
         if not den > 0.0:
             return NO_CONVERGENCE, nit, True
         dl = p * f / den
-        _plastic_rate(y, w, zero, 1.0, pr, dy)
+        if not rates_of_y:
+            _plastic_rate(y, w, zero, 1.0, pr, dy)
+        rates_of_y = False
         # close to the cone (|f| below props[Q_CPLINE] of the cone radius) the rest of
         # the return goes to the exact root along this line (:func:`_line_root`): the
         # rates barely change over what is left, and the corrections that would follow
@@ -917,7 +955,7 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
             _relax(y, evp0, dlt, pr)
             return OK, nit, True
         fprev = f
-        if not _plastic(y, ain, pr, w):
+        if not _plastic(y, ain, pr, w, False):
             return NO_CONVERGENCE, nit, True
 
 
@@ -946,7 +984,7 @@ def _cp_split(sig, sv, de, pr, y, ain, w, dy, zero, ntr, dd, ym, wm, s0, mid):
     return (NO_CONVERGENCE if st == SPLIT else st), 0, False
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, y, ain, w, dy, zero, ntr, dd, ym, wm,
                   s0):
     """The cutting-plane update of one point: the whole increment in one return, and
@@ -959,7 +997,8 @@ def _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, y, ain, w, dy, zero, ntr,
     the converged return: no extra evaluation). The elastic path stays in this small
     function and the plastic one is called only when needed: Numba initialises the
     locals of a function at every call, and the return's would cost an elastic update
-    more than its own work."""
+    more than its own work. This function itself is inlined into the batch loop: its
+    call passed 16 arrays of 7-9 words each on the stack, ~3 % of a plastic update."""
     if not (_finite(sig) and _finite(sv) and _finite(de)):
         _keep(sig, sv, sig_out, sv_out)
         return BAD_INPUT
