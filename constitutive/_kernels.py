@@ -404,9 +404,15 @@ def _eval_sec(model, flow, x, w, dev, pn, pxn, a, b, pmin, cnu, sn, dx, alpha, p
             r[13], r[14], r[15], r[16], r[17], r[18], r[19])
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
-def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent, sec):
-    """One closest-point (backward Euler) return-mapping step. Returns a status code.
+# The per-point kernels below run without Numba's reference counting (_nrt=False): with
+# it, every array argument and row view costs an atomic incref/decref pair per call,
+# which was a third of an elastic update. They therefore allocate nothing.
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def implicit_step(sig, sv, de, fde, props, sig_out, sv_out, D, want_tangent, sec):
+    """One closest-point (backward Euler) return-mapping step for the strain increment
+    ``fde * de``. Returns a status code. The inputs are read before any output is
+    written, so ``sig_out``/``sv_out`` may be ``sig``/``sv`` (the subdivision in
+    :func:`implicit_update` steps in place).
     ``sec``: None (G frozen at its start value) or c = 3(1-2nu)/(2(1+nu)) for the secant
     shear modulus (secant_G); None compiles a specialisation without the secant code
     (Numba prunes the ``sec is not None`` branches)."""
@@ -415,30 +421,39 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent, sec):
     pmin = props[P_PMIN]
     pxn = sv[S_PX]
     en = sv[S_E]
-    v = 1.0 + en if props[P_VMODE] == 0.0 else sv[S_V0]
+    evpn = sv[S_EVP]
+    eqpn = sv[S_EQP]
+    v0 = sv[S_V0]
+    v = 1.0 + en if props[P_VMODE] == 0.0 else v0
+    de0 = de[0] * fde
+    de1 = de[1] * fde
+    de2 = de[2] * fde
+    de3 = de[3] * fde
+    de4 = de[4] * fde
+    de5 = de[5] * fde
     pn = (sig[0] + sig[1] + sig[2]) / 3.0
     a, G = _elastic_moduli(pn, v, props)
     b = v / (props[P_LAM] - props[P_KAP])
-    dev = de[0] + de[1] + de[2]
+    dev = de0 + de1 + de2
     d3 = dev / 3.0
     # secant_G (constant nu): G = cnu (p - pn)/d eps_v^e over the increment; else G
     # frozen at its start value
     cnu = 0.0
     Gp = 0.0
     sn = (sig[0] - pn, sig[1] - pn, sig[2] - pn, sig[3], sig[4], sig[5])
-    dxs = (2.0 * (de[0] - d3), 2.0 * (de[1] - d3), 2.0 * (de[2] - d3), de[3], de[4], de[5])
+    dxs = (2.0 * (de0 - d3), 2.0 * (de1 - d3), 2.0 * (de2 - d3), de3, de4, de5)
     if sec is not None:
         cnu = sec
         _, _, Kb0, dKb0 = ksec(pn, dev, a, pmin)
         G = cnu * Kb0
         Gp = cnu * dKb0
     # trial deviator
-    st0 = sig[0] - pn + 2.0 * G * (de[0] - d3)
-    st1 = sig[1] - pn + 2.0 * G * (de[1] - d3)
-    st2 = sig[2] - pn + 2.0 * G * (de[2] - d3)
-    st3 = sig[3] + G * de[3]
-    st4 = sig[4] + G * de[4]
-    st5 = sig[5] + G * de[5]
+    st0 = sn[0] + 2.0 * G * (de0 - d3)
+    st1 = sn[1] + 2.0 * G * (de1 - d3)
+    st2 = sn[2] + 2.0 * G * (de2 - d3)
+    st3 = sn[3] + G * de3
+    st4 = sn[4] + G * de4
+    st5 = sn[5] + G * de5
     snorm = math.sqrt(st0 * st0 + st1 * st1 + st2 * st2
                       + 2.0 * (st3 * st3 + st4 * st4 + st5 * st5))
     qtr = SQ32 * snorm
@@ -473,9 +488,11 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent, sec):
     else:
         ftr = fnorm(model, ptr, qtr, pxn, g, props)
     e_new = (1.0 + en) * math.exp(-dev) - 1.0
-    for i in range(7):
-        sv_out[i] = sv[i]
+    sv_out[S_PX] = pxn
     sv_out[S_E] = e_new
+    sv_out[S_EVP] = evpn
+    sv_out[S_EQP] = eqpn
+    sv_out[S_V0] = v0
     if ftr <= 1e-12:
         # elastic
         sig_out[0] = ptr + st0
@@ -730,8 +747,8 @@ def implicit_step(sig, sv, de, props, sig_out, sv_out, D, want_tangent, sec):
     sig_out[4] = ratio * st4
     sig_out[5] = ratio * st5
     sv_out[S_PX] = px
-    sv_out[S_EVP] = sv[S_EVP] + x
-    sv_out[S_EQP] = sv[S_EQP] + abs(y)
+    sv_out[S_EVP] = evpn + x
+    sv_out[S_EQP] = eqpn + abs(y)
     sv_out[S_NIT] = nit
     sv_out[S_PLASTIC] = 1.0
     return OK
@@ -748,7 +765,7 @@ def _finite(x):
     return s == 0.0
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
     """Implicit update with automatic subdivision of the increment (2, 4, ... 2^MAXSUB
     equal parts) when Newton fails. The tangent of a subdivided increment is the
@@ -761,45 +778,38 @@ def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
         return BAD_INPUT
     sec = 1.5 * (1.0 - 2.0 * props[P_NU]) / (1.0 + props[P_NU])
     if props[P_EMODE] == 2.0:
-        st = implicit_step(sig, sv, de, props, sig_out, sv_out, D, True, sec)
+        st = implicit_step(sig, sv, de, 1.0, props, sig_out, sv_out, D, True, sec)
     else:
-        st = implicit_step(sig, sv, de, props, sig_out, sv_out, D, True, None)
+        st = implicit_step(sig, sv, de, 1.0, props, sig_out, sv_out, D, True, None)
     if st == OK:
         return OK
     maxsub = int(props[P_MAXSUB])
-    s_a = np.empty(6)
-    v_a = np.empty(sv.shape[0])
-    s_b = np.empty(6)
-    v_b = np.empty(sv.shape[0])
-    dd = np.empty(6)
-    nsub = 1
     for level in range(1, maxsub + 1):
         nsub = 2 ** level
+        # the parts step in place on the outputs
         for i in range(6):
-            s_a[i] = sig[i]
-            dd[i] = de[i] / nsub
+            sig_out[i] = sig[i]
         for i in range(sv.shape[0]):
-            v_a[i] = sv[i]
-        ok = True
+            sv_out[i] = sv[i]
+        fde = 1.0 / nsub
         tot = 0.0
         for k in range(nsub):
             if props[P_EMODE] == 2.0:
-                st = implicit_step(s_a, v_a, dd, props, s_b, v_b, D, k == nsub - 1, sec)
+                st = implicit_step(sig_out, sv_out, de, fde, props, sig_out, sv_out, D,
+                                   k == nsub - 1, sec)
             else:
-                st = implicit_step(s_a, v_a, dd, props, s_b, v_b, D, k == nsub - 1, None)
+                st = implicit_step(sig_out, sv_out, de, fde, props, sig_out, sv_out, D,
+                                   k == nsub - 1, None)
             if st != OK:
-                ok = False
                 break
-            tot += v_b[S_NIT]
-            s_a[:] = s_b
-            v_a[:] = v_b
-        if ok:
-            sig_out[:] = s_a
-            sv_out[:] = v_a
+            tot += sv_out[S_NIT]
+        if st == OK:
             sv_out[S_NIT] = tot
             return OK
-    sig_out[:] = sig
-    sv_out[:] = sv
+    for i in range(6):
+        sig_out[i] = sig[i]
+    for i in range(sv.shape[0]):
+        sv_out[i] = sv[i]
     return st
 
 
@@ -1267,7 +1277,7 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
 
 
 # ====================================================================== batches
-@njit(cache=True, parallel=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, parallel=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def implicit_batch(sig, sv, de, props, sig_out, sv_out, D, status):
     for i in prange(sig.shape[0]):
         status[i] = implicit_update(sig[i], sv[i], de[i], props, sig_out[i], sv_out[i], D[i])
