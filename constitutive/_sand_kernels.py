@@ -851,6 +851,9 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
     nit = 0
     # dy holds the rates of the trial state (those of the first plain correction)
     rates_of_y = False
+    # the accepted returns leave through one exit (one inlined copy of _relax)
+    done = False
+    dlt = 0.0
     if mid and f > tol and den > 0.0:
         _plastic_rate(y, w, zero, 1.0, pr, dy)
         rates_of_y = True
@@ -901,21 +904,19 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
                     return NO_CONVERGENCE, nit, True
                 for i in range(NW):
                     w[i] = wm[i]
-                _relax(y, evp0, dl, pr)
-                return OK, nit, True
-            # the midpoint's line misses the cone (n turns during the return): the
+                dlt = dl
+                done = True
+            # else the midpoint's line misses the cone (n turns during the return): the
             # corrections below from the trial state, as the plain return
-    dlt = 0.0
     fprev = 0.0
-    while True:
+    while not done:
         f = w[28] - rc
         if abs(f) <= tol:
             if _dd(w, 0, ntr, 0) <= 0.0:
                 return NO_CONVERGENCE, nit, True
             if acc > dpmax or acca > damax:
                 return SPLIT, nit, True
-            _relax(y, evp0, dlt, pr)
-            return OK, nit, True
+            break
         if nit >= maxit:
             return NO_CONVERGENCE, nit, True
         den = w[20] + 2.0 * w[22] * w[26] - w[23] * w[18] * w[19]
@@ -952,11 +953,12 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
                 return NO_CONVERGENCE, nit, True
             if acc > dpmax or acca > damax:
                 return SPLIT, nit, True
-            _relax(y, evp0, dlt, pr)
-            return OK, nit, True
+            break
         fprev = f
         if not _plastic(y, ain, pr, w, False):
             return NO_CONVERGENCE, nit, True
+    _relax(y, evp0, dlt, pr)
+    return OK, nit, True
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
@@ -1049,6 +1051,14 @@ def _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, y, ain, w, dy, zero, ntr,
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _cp_integrate_call(sig, sv, de, pr, sig_out, sv_out, D, y, ain, w, dy, zero, ntr, dd, ym,
+                       wm, s0):
+    # one update (sand_update) is not call-bound: one inlined copy (the batch loop's)
+    return _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, y, ain, w, dy, zero, ntr, dd,
+                         ym, wm, s0)
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def _keep(sig, sv, sig_out, sv_out):
     """A failed point keeps its input state."""
     for i in range(6):
@@ -1079,7 +1089,7 @@ def _cp_out(y, ain, nit, plastic, sig_out, sv_out):
 def _integrate_any(sig, sv, de, pr, sig_out, sv_out, D):
     """The integration of one increment by the integrator props[Q_INTEG] selects."""
     if pr[Q_INTEG] == INTEG_CUTTING_PLANE:
-        return _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, np.empty(NY),
+        return _cp_integrate_call(sig, sv, de, pr, sig_out, sv_out, D, np.empty(NY),
                              np.empty(6), np.empty(NW), np.empty(NY), np.zeros(6),
                              np.empty(6), np.empty(6), np.empty(NY), np.empty(NW),
                              np.empty(6))

@@ -7,8 +7,10 @@ import dataclasses
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 from constitutive import _kernels as K
+from constitutive import _sand_kernels as SK
 from constitutive import paths, run_path
 from constitutive.csl import friction_angle
 from constitutive.model import update, update_batch
@@ -111,6 +113,41 @@ def test_toyoura_paths_match_the_explicit_scheme(kind, e0, p0):
         else:
             assert a.p.min() == pytest.approx(b.p.min(), rel=tol)
         assert abs(M.psi(a.e[-1], a.p[-1]) - M.psi(b.e[-1], b.p[-1])) < 1e-3
+
+
+def test_line_root_against_a_bracketed_root_of_the_yield_function():
+    """The line root (Newton on the quartic ||s - p alpha||^2 along y + dl dy) from the
+    elastic trial state of a 1e-5 increment (f = 0.77 of the cone radius) along its own
+    flow rates: found, equal to Brent's root of the yield function along the line to
+    1e-9 and on the cone to 1e-11; a line turned away from the cone (rates with the
+    opposite deviatoric stress change) is not found."""
+    sig, sv = _loaded_on_cone()
+    pr = CPD.props
+    y, ain, w = np.empty(SK.NY), np.empty(6), np.empty(SK.NW)
+    dy, zero = np.empty(SK.NY), np.zeros(6)
+    SK._pack(sig, sv, y, ain)
+    SK._cp_predictor(y, 1e-5 * np.array([-0.2, -0.3, 1.0, 0.1, 0, -0.1]), pr)
+    assert SK._plastic(y, ain, pr, w)
+    ntr = w[:6].copy()
+    SK._plastic_rate(y, w, zero, 1.0, pr, dy)
+    rc = np.sqrt(2 / 3) * CPD.m
+    p = y[:3].mean()
+    den = w[20] + 2 * w[22] * w[26] - w[23] * w[18] * w[19]
+    dl0 = p * (w[28] - rc) / den
+
+    def f_along(dl):
+        ye = y.copy()
+        SK._advance(y, ye, dy, dl)
+        return SK.fcone(ye, pr)
+
+    dl, found = SK._line_root(y, dy, dl0, CPD.cp_tol, rc, ntr)
+    assert found and dl > 0
+    assert dl == pytest.approx(brentq(f_along, 0.0, 2 * dl0, xtol=1e-16, rtol=1e-14),
+                               rel=1e-9)
+    assert abs(f_along(dl)) < 1e-11
+    away = dy.copy()
+    away[:6] = -dy[:6] + 2 * dy[:3].mean() * np.r_[1, 1, 1, 0, 0, 0]
+    assert not SK._line_root(y, away, dl0, CPD.cp_tol, rc, ntr)[1]
 
 
 def test_where_the_return_stops_converging_and_what_it_returns():
