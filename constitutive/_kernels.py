@@ -144,8 +144,12 @@ def _spow(n, w):
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _exp_small(z):
-    """exp(z) for |z| < 1e-3 by its series (truncation < z^5/120 < 1e-17 relative)."""
-    return 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0))))
+    """exp(z) for |z| < EXP_SMALL by its series to z^5 (truncation < z^6/720 < 6e-18
+    relative)."""
+    return 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z * (1.0 / 120.0)))))
+
+
+EXP_SMALL = 4e-3
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
@@ -160,19 +164,31 @@ def _pow1p_small(z, e):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _pw_of(model, n, w, p, px):
+    """The one transcendental function of the iterate the residuals need (``pw`` of
+    :func:`_eval_at`): S w^beta (see _spow), OCC ln(p/p_x), MCC none."""
+    if model == MODEL_S:
+        return _spow(n, w) if w >= 0.0 else 0.0
+    if model == MODEL_OCC:
+        return math.log(p / px) if p > 0.0 else 0.0
+    return 0.0
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _eval(model, flow, x, w, dev, qtr, g, pn, pxn, a, b, pmin, G, props):
     """Residuals of the reduced return mapping in (x = d eps_v^p, w) and everything the
     Jacobian and the tangent need. w = q (OCC, MCC) or rho with q = k g p rho^beta (S).
     Returns a tuple; valid = False when the iterate leaves the domain."""
     p, Kt = pel(pn, dev - x, a, pmin)
     px = pxn * math.exp(b * x)
-    pw = _spow(props[P_N], w) if (model == MODEL_S and w >= 0.0) else 0.0
+    pw = _pw_of(model, props[P_N], w, p, px)
     return _eval_at(model, flow, x, w, p, Kt, px, pw, qtr, g, pxn, b, G, props)
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _eval_at(model, flow, x, w, p, Kt, px, pw, qtr, g, pxn, b, G, props):
-    """:func:`_eval` with p(x), K_t(x), p_x(x) and (S) the power ``_spow(n, w)`` given."""
+    """:func:`_eval` with p(x), K_t(x), p_x(x) and ``pw`` = :func:`_pw_of` given (the
+    Newton loop updates ln(p/p_x) and the S power without exp/log on small steps)."""
     Mc = props[P_MC]
     M = Mc * g
     valid = p > 0.0 and w >= 0.0
@@ -272,7 +288,7 @@ def _eval_at(model, flow, x, w, p, Kt, px, pw, qtr, g, pxn, b, G, props):
                 Pq_px = 0.0
                 Pq_g = 0.0
         else:  # OCC
-            L = math.log(p / px)
+            L = pw
             R1 = (q + M * p * L) / pxn
             F_p = M * (L + 1.0) / pxn
             F_w = 1.0 / pxn
@@ -350,13 +366,17 @@ def _write_dev_tangent(D, G, fac):
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _iso_tangent(D, kvol, G, fac):
     """D = kvol 1⊗1 + fac 2G I_dev (engineering strain -> stress), all other entries 0."""
+    # every entry written once (the trip counts are constants: fully unrolled)
+    g2 = fac * 2.0 * G
+    dia = kvol + g2 * (2.0 / 3.0)
+    off = kvol - g2 * (1.0 / 3.0)
+    sh = fac * G
     for i in range(6):
         for j in range(6):
-            D[i, j] = 0.0
-    for i in range(3):
-        for j in range(3):
-            D[i, j] = kvol
-    _write_dev_tangent(D, G, fac)
+            if i < 3 and j < 3:
+                D[i, j] = dia if i == j else off
+            else:
+                D[i, j] = sh if i == j else 0.0
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
@@ -392,7 +412,7 @@ def _eval_sec(model, flow, x, w, dev, pn, pxn, a, b, pmin, cnu, sn, dx, alpha, p
     Gp = cnu * dKb
     px = pxn * math.exp(b * x)
     st, snorm, qtr, hG, gx, g, dg, gG = _trial_sec(sn, dx, G, alpha)
-    pw = _spow(props[P_N], w) if (model == MODEL_S and w >= 0.0) else 0.0
+    pw = _pw_of(model, props[P_N], w, p, px)
     r = _eval_at(model, flow, x, w, p, Kt, px, pw, qtr, g, pxn, b, G, props)
     if not r[0]:
         return r
@@ -485,9 +505,16 @@ def implicit_step(sig, sv, de, fde, props, sig_out, sv_out, D, want_tangent, sec
             ftr = (ptr * rmt + ptr - pxn) / pxn
         else:
             ftr = 1.0
+    elif model == MODEL_OCC:
+        # ln(p_tr/p_x) once: the Newton iterates update it linearly (see the loop)
+        if ptr > 0.0:
+            pw0 = math.log(ptr / pxn)
+            ftr = (qtr + props[P_MC] * g * ptr * pw0) / pxn
+        else:
+            ftr = 1.0
     else:
         ftr = fnorm(model, ptr, qtr, pxn, g, props)
-    e_new = (1.0 + en) * math.exp(-dev) - 1.0
+    e_new = (1.0 + en) * (_exp_small(-dev) if abs(dev) < EXP_SMALL else math.exp(-dev)) - 1.0
     sv_out[S_PX] = pxn
     sv_out[S_E] = e_new
     sv_out[S_EVP] = evpn
@@ -589,10 +616,12 @@ def implicit_step(sig, sv, de, fde, props, sig_out, sv_out, D, want_tangent, sec
         # the S power at the current iterate, kept so that small Newton steps can update
         # p, p_x and the power by series instead of exp/log (the last iterations)
         spe = 0.0
-        pw = 0.0
         if model == MODEL_S and n != 0.5:
             spe = n / (1.0 - n) if n > 0.5 else 1.0 / n - 1.0
-            pw = pw0 if x == 0.0 else _spow(n, w)
+        pw = pw0 if x == 0.0 else _pw_of(model, n, w, r[13], r[15])
+        # OCC: on the exponential branch of pel, p = p_tr e^(-a x) and p_x = p_xn e^(b x),
+        # so ln(p/p_x) = ln(p_tr/p_xn) - (a + b) x: no log per iterate
+        occexp = model == MODEL_OCC and pn >= pmin and ptr >= pmin
         conv = False
         nit = 0
         for it in range(maxit):
@@ -632,7 +661,8 @@ def implicit_step(sig, sv, de, fde, props, sig_out, sv_out, D, want_tangent, sec
                     # branch of pel; series for small steps, exp/log otherwise
                     pnew = -1.0
                     ws = wn - w
-                    if (abs(a * xs) < 1e-3 and abs(b * xs) < 1e-3 and r[13] >= pmin
+                    if (abs(a * xs) < EXP_SMALL and abs(b * xs) < EXP_SMALL
+                            and r[13] >= pmin
                             and (spe == 0.0 or (w > 0.0 and abs(ws) < 1e-3 * w))):
                         pnew = r[13] * _exp_small(-a * xs)
                     if pnew >= pmin:
@@ -640,11 +670,15 @@ def implicit_step(sig, sv, de, fde, props, sig_out, sv_out, D, want_tangent, sec
                         pxq = r[15] * _exp_small(b * xs)
                         if spe != 0.0:
                             pwn = pw * _pow1p_small(ws / w, spe)
+                        elif model == MODEL_OCC:
+                            pwn = pw - (a + b) * xs
                     else:
                         pnew, Ktq = pel(pn, dev - x - xs, a, pmin)
                         pxq = pxn * math.exp(b * (x + xs))
-                        if spe != 0.0:
-                            pwn = _spow(n, wn)
+                        if occexp and pnew >= pmin:
+                            pwn = pw0 - (a + b) * (x + xs)
+                        else:
+                            pwn = _pw_of(model, n, wn, pnew, pxq)
                     rn = _eval_at(model, flow, x + xs, wn, pnew, Ktq, pxq, pwn, qtr, g, pxn,
                                   b, G, props)
                 if rn[0]:
@@ -765,31 +799,52 @@ def _finite(x):
     return s == 0.0
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
+def _finite_point(sig, sv, de):
+    """:func:`_finite` of a Cam-clay point's stress, NSTATV state variables and strain
+    increment in one branch-free sum (constant trip counts: unrolled)."""
+    s = 0.0
+    for i in range(6):
+        s += sig[i] * 0.0 + de[i] * 0.0
+    for i in range(NSTATV):
+        s += sv[i] * 0.0
+    return s == 0.0
+
+
+# inlined into its callers (the batch loop): one call level less on every point
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
     """Implicit update with automatic subdivision of the increment (2, 4, ... 2^MAXSUB
     equal parts) when Newton fails. The tangent of a subdivided increment is the
     consistent tangent of its last part (documented)."""
-    if not (_finite(sig) and _finite(sv) and _finite(de)):
+    if not _finite_point(sig, sv, de):
         for i in range(6):
             sig_out[i] = sig[i]
-        for i in range(sv.shape[0]):
+        for i in range(NSTATV):
             sv_out[i] = sv[i]
         return BAD_INPUT
-    sec = 1.5 * (1.0 - 2.0 * props[P_NU]) / (1.0 + props[P_NU])
     if props[P_EMODE] == 2.0:
+        sec = 1.5 * (1.0 - 2.0 * props[P_NU]) / (1.0 + props[P_NU])
         st = implicit_step(sig, sv, de, 1.0, props, sig_out, sv_out, D, True, sec)
     else:
         st = implicit_step(sig, sv, de, 1.0, props, sig_out, sv_out, D, True, None)
     if st == OK:
         return OK
+    return _subdivide(sig, sv, de, props, sig_out, sv_out, D)
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def _subdivide(sig, sv, de, props, sig_out, sv_out, D):
+    """The retries of :func:`implicit_update` in 2, 4, ... 2^MAXSUB equal parts."""
+    sec = 1.5 * (1.0 - 2.0 * props[P_NU]) / (1.0 + props[P_NU])
     maxsub = int(props[P_MAXSUB])
+    st = NO_CONVERGENCE
     for level in range(1, maxsub + 1):
         nsub = 2 ** level
         # the parts step in place on the outputs
         for i in range(6):
             sig_out[i] = sig[i]
-        for i in range(sv.shape[0]):
+        for i in range(NSTATV):
             sv_out[i] = sv[i]
         fde = 1.0 / nsub
         tot = 0.0
@@ -808,7 +863,7 @@ def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
             return OK
     for i in range(6):
         sig_out[i] = sig[i]
-    for i in range(sv.shape[0]):
+    for i in range(NSTATV):
         sv_out[i] = sv[i]
     return st
 
