@@ -3,8 +3,9 @@ plastic points (tangent included), per integrator and model, on 1 and 2 threads;
 Dafalias-Manzari sand model on n/10 points: explicit substepping (continuum tangent, and
 the algorithmic tangent by forward differences on one thread) and the cutting-plane
 return (``integrator="cutting_plane"``, continuum tangent; key ``cutting_plane_sand_*``).
-Times are CPU times of this process (``time.process_time``, best of ``--repeat``), so
-that other load on a shared machine inflates them less; the load average is reported.
+Times are CPU times of this process (``time.process_time``, best of ``--repeat``; the
+sand calls, a few ms each, best of at least 15), so that other load on a shared machine
+inflates them less; the load average is reported.
 
     python benchmarks/constitutive_speed.py [--json] [--n 100000] [--repeat 5]
 
@@ -106,13 +107,16 @@ def main(argv=None):
         t = timeit(lambda: update_batch(sig, sv, de, m, convention="soil"), a.repeat)
         out["updates_per_s"][f"update_batch_implicit_{name}_1t"] = round(a.n / t)
     m, sig, sv, de = sand_batch(a.n // 10, rng)
+    # a sand call on n/10 points lasts a few ms: on a host whose speed drifts within
+    # seconds only the best of many such calls is the kernel's own speed
+    sand_repeat = max(a.repeat, 15)
     so, svo = np.empty_like(sig), np.empty_like(sv)
     D = np.empty((sig.shape[0], 6, 6))
     st = np.empty(sig.shape[0], np.int64)
     pr = m.props
     for th in nthreads:
         numba.set_num_threads(th)
-        t = timeit(lambda: SK.sand_batch(sig, sv, de, pr, so, svo, D, st), a.repeat)
+        t = timeit(lambda: SK.sand_batch(sig, sv, de, pr, so, svo, D, st), sand_repeat)
         out["updates_per_s"][f"explicit_sand_{th}t"] = round(sig.shape[0] / t)
     assert np.all(st == 0)
     SK.sand_batch(sig, sv, de, pr, so, svo, D, st)
@@ -121,7 +125,7 @@ def main(argv=None):
     pc = dataclasses.replace(m, integrator="cutting_plane").props
     for th in nthreads:
         numba.set_num_threads(th)
-        t = timeit(lambda: SK.sand_batch(sig, sv, de, pc, so, svo, D, st), a.repeat)
+        t = timeit(lambda: SK.sand_batch(sig, sv, de, pc, so, svo, D, st), sand_repeat)
         out["updates_per_s"][f"cutting_plane_sand_{th}t"] = round(sig.shape[0] / t)
     assert np.all(st == 0)
     out["plastic_fraction"]["cutting_plane_sand"] = float(svo[:, SK.T_PLASTIC].mean())
