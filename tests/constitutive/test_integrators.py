@@ -246,3 +246,62 @@ def test_explicit_constant_nu_elastic_step_is_exact():
         D2[:, j] = (update(sig, sv, dp, m, integrator="explicit", convention="soil").stress
                     - update(sig, sv, dm, m, integrator="explicit", convention="soil").stress) / 2e-9
     assert np.max(np.abs(r2.ddsdde - D2)) <= 1e-6 * np.max(np.abs(D2))
+
+
+def _kernel(pr, sig, sv, de):
+    n = sig.shape[0]
+    so, svo = np.empty_like(sig), np.empty_like(sv)
+    D, st = np.empty((n, 6, 6)), np.empty(n, np.int64)
+    K.implicit_batch(sig, sv, de, pr, so, svo, D, st)
+    return so, svo, D, st
+
+
+def test_implicit_kernel_rejects_every_non_finite_input():
+    """The kernel's own finiteness test (one sum over all 19 inputs): a NaN or inf in any
+    stress, state variable or strain component returns BAD_INPUT with the input state."""
+    m = MODELS["MCC"]()
+    sig0, sv0 = m.initial_state(p0=100e3, e0=0.8, q0=30e3)
+    de0 = np.array([1e-4, -2e-4, 1e-3, 1e-4, 0.0, -1e-4])
+    for which, size in (("sig", 6), ("sv", K.NSTATV), ("de", 6)):
+        for i in range(size):
+            for v in (np.nan, np.inf, -np.inf):
+                a = {"sig": sig0.copy(), "sv": sv0.copy(), "de": de0.copy()}
+                a[which][i] = v
+                so, svo, _, st = _kernel(m.props, a["sig"][None], a["sv"][None],
+                                         a["de"][None])
+                assert st[0] == K.BAD_INPUT, (which, i, v)
+                np.testing.assert_array_equal(so[0], a["sig"])
+                np.testing.assert_array_equal(svo[0], a["sv"])
+
+
+def test_subdivision_equals_its_parts():
+    """An increment whose single return fails is retried in 2^L equal parts (stepped in
+    place on the outputs): the result is that of the parts applied one after the other,
+    the iteration count their sum and the tangent that of the last part."""
+    m = MODELS["MCC"]()
+    rng = np.random.default_rng(5)
+    sig, sv = _random_states(m, 400, rng)
+    de = rng.normal(size=(400, 6)) * 0.05
+    pr0 = m.props.copy()
+    pr0[K.P_MAXSUB] = 0
+    _, _, _, st0 = _kernel(pr0, sig, sv, de)
+    _, _, _, st8 = _kernel(m.props, sig, sv, de)
+    idx = np.nonzero((st0 != K.OK) & (st8 == K.OK))[0]
+    assert idx.size >= 3
+    for i in idx[:10]:
+        for L in range(1, int(m.props[K.P_MAXSUB]) + 1):
+            pr = m.props.copy()
+            pr[K.P_MAXSUB] = L
+            so, svo, D, st = _kernel(pr, sig[i:i + 1], sv[i:i + 1], de[i:i + 1])
+            if st[0] == K.OK:
+                break
+        s, v, nit = sig[i:i + 1], sv[i:i + 1], 0.0
+        for k in range(2 ** L):
+            s, v, Dk, stk = _kernel(pr0, s, v, de[i:i + 1] / 2 ** L)
+            assert stk[0] == K.OK
+            nit += v[0, K.S_NIT]
+        np.testing.assert_allclose(so, s, rtol=1e-13, atol=1e-13 * np.abs(s).max())
+        np.testing.assert_allclose(np.delete(svo, K.S_NIT, 1), np.delete(v, K.S_NIT, 1),
+                                   rtol=1e-13)
+        assert svo[0, K.S_NIT] == nit
+        np.testing.assert_allclose(D, Dk, rtol=1e-12, atol=1e-12 * np.abs(Dk).max())
