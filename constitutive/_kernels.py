@@ -811,6 +811,22 @@ def _finite_point(sig, sv, de):
     return s == 0.0
 
 
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _g_over_k(props):
+    """G/K = 3(1 - 2 nu)/(2(1 + nu)) at constant Poisson's ratio nu (``props[P_NU]``)."""
+    return 1.5 * (1.0 - 2.0 * props[P_NU]) / (1.0 + props[P_NU])
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
+def _step(sig, sv, de, fde, props, sig_out, sv_out, D, want_tangent):
+    """:func:`implicit_step` with the elasticity of ``props``: the secant shear modulus
+    (constant nu, ``secant_G``) or G frozen at its start value."""
+    if props[P_EMODE] == 2.0:
+        return implicit_step(sig, sv, de, fde, props, sig_out, sv_out, D, want_tangent,
+                             _g_over_k(props))
+    return implicit_step(sig, sv, de, fde, props, sig_out, sv_out, D, want_tangent, None)
+
+
 # inlined into its callers (the batch loop): one call level less on every point
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
@@ -823,11 +839,7 @@ def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
         for i in range(NSTATV):
             sv_out[i] = sv[i]
         return BAD_INPUT
-    if props[P_EMODE] == 2.0:
-        sec = 1.5 * (1.0 - 2.0 * props[P_NU]) / (1.0 + props[P_NU])
-        st = implicit_step(sig, sv, de, 1.0, props, sig_out, sv_out, D, True, sec)
-    else:
-        st = implicit_step(sig, sv, de, 1.0, props, sig_out, sv_out, D, True, None)
+    st = _step(sig, sv, de, 1.0, props, sig_out, sv_out, D, True)
     if st == OK:
         return OK
     return _subdivide(sig, sv, de, props, sig_out, sv_out, D)
@@ -836,7 +848,6 @@ def implicit_update(sig, sv, de, props, sig_out, sv_out, D):
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def _subdivide(sig, sv, de, props, sig_out, sv_out, D):
     """The retries of :func:`implicit_update` in 2, 4, ... 2^MAXSUB equal parts."""
-    sec = 1.5 * (1.0 - 2.0 * props[P_NU]) / (1.0 + props[P_NU])
     maxsub = int(props[P_MAXSUB])
     st = NO_CONVERGENCE
     for level in range(1, maxsub + 1):
@@ -849,12 +860,7 @@ def _subdivide(sig, sv, de, props, sig_out, sv_out, D):
         fde = 1.0 / nsub
         tot = 0.0
         for k in range(nsub):
-            if props[P_EMODE] == 2.0:
-                st = implicit_step(sig_out, sv_out, de, fde, props, sig_out, sv_out, D,
-                                   k == nsub - 1, sec)
-            else:
-                st = implicit_step(sig_out, sv_out, de, fde, props, sig_out, sv_out, D,
-                                   k == nsub - 1, None)
+            st = _step(sig_out, sv_out, de, fde, props, sig_out, sv_out, D, k == nsub - 1)
             if st != OK:
                 break
             tot += sv_out[S_NIT]
@@ -1104,7 +1110,7 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
     # value in every substep); constant G: cnu = 0
     cnu = 0.0
     if props[P_EMODE] != 1.0:
-        cnu = 1.5 * (1.0 - 2.0 * props[P_NU]) / (1.0 + props[P_NU])
+        cnu = _g_over_k(props)
     b = v / (props[P_LAM] - props[P_KAP])
     dev = de[0] + de[1] + de[2]
     sv_out[S_E] = (1.0 + en) * math.exp(-dev) - 1.0
