@@ -26,7 +26,7 @@ from numba import njit, uint64
 
 from .layout import (LAW_HERTZ, LAW_KN, LAW_KN_PER_R, LAW_KS, LAW_KS_PER_R, LAW_ESTAR, LAW_GSTAR,
                      LAW_MU, LAW_ZETA_N, LAW_ZETA_T, LAW_MU_R, LAW_KR, LAW_SIZE, G_RI, G_RJ,
-                     G_MSTAR, R_EEL, R_DFRIC, R_DVISC, R_KD, R_SLIP, R_FNE, R_CONTACT)
+                     G_MSTAR)
 
 
 
@@ -226,28 +226,71 @@ class ContactLaw:
 # loop vectorises; the rows are named in ``layout``.
 
 
-@njit(cache=True, error_model="numpy")
-def contact_forces(lp, dt, p0, p1, g, hs, o, r):
-    """Forces of pairs p0..p1−1, branch-free so that LLVM vectorises the loop (the law
-    switches are loop-invariant and get unswitched).
+@njit(cache=True, error_model="numpy", inline="always")
+def _stiffness(hertz, per_radius, kn0, knr, ks0, ksr, inv_ks0, estar, gstar, ri, rj, rsum, delta):
+    """Normal and tangential stiffness (N/m), 1/ks, elastic normal force fne (N) and the
+    normal spring's stored energy (J) at overlap ``delta`` (m): the one home of the
+    normal and tangential spring laws, shared by the force and rolling loops."""
+    if hertz:
+        sq = math.sqrt(ri * rj / rsum * delta)
+        kn = 2.0 * estar * sq
+        ks = 8.0 * gstar * sq
+        inv_ks = 1.0 / max(ks, 1e-300)
+        fne = (2.0 / 3.0) * kn * delta
+        e_n = 0.4 * fne * delta
+    elif per_radius:
+        reff = 2.0 * ri * rj / rsum
+        kn = kn0 + knr * reff
+        ks = ks0 + ksr * reff
+        inv_ks = 1.0 / ks
+        fne = kn * delta
+        e_n = 0.5 * fne * delta
+    else:
+        kn = kn0
+        ks = ks0
+        inv_ks = inv_ks0
+        fne = kn * delta
+        e_n = 0.5 * fne * delta
+    return kn, ks, inv_ks, fne, e_n
+
+
+@njit(cache=True, inline="always")
+def _law_constants(lp):
+    hertz = lp[LAW_HERTZ] > 0.0
+    kn0, knr, ks0, ksr = lp[LAW_KN], lp[LAW_KN_PER_R], lp[LAW_KS], lp[LAW_KS_PER_R]
+    per_radius = knr != 0.0 or ksr != 0.0
+    inv_ks0 = 1.0 / ks0 if ks0 > 0.0 else 0.0
+    return hertz, per_radius, kn0, knr, ks0, ksr, inv_ks0, lp[LAW_ESTAR], lp[LAW_GSTAR]
+
+
+# ``reassoc`` lets LLVM vectorise the chunk sums (it may regroup them, and other sums of the
+# loop body, in a fixed order chosen at compile time): results stay bit-identical from run to
+# run and for any number of threads, and differ from strict left-to-right evaluation by
+# round-off only. Fusing the sums into the force loop spares writing seven per-pair rows and
+# reading them back (about a fifth of the loop's time, measured).
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def contact_forces(lp, dt, p0, p1, g, hs, o, out):
+    """Forces of pairs p0..p1−1 and their chunk sums, branch-free so that LLVM vectorises
+    the loop (the law switches are loop-invariant and get unswitched).
 
     lp: the packed law as a tuple (``tuple(law.to_array())``); g: chunk scratch (column
     p − p0, rows ``G_*``) with the branch vector l = x_j − x_i (m), the relative velocity
     v_j − v_i including the affine part L·l (m/s), the angular velocities of i and j
-    (rad/s), the radii (m) and, with dashpots, m* (kg); hs: history (shear force on j, rolling moment on j,
-    viscous force on j of the previous step), updated in place; o: force on j, torques on i
-    and j; r: chunk scratch for the statistics (rows ``R_*``): stored elastic energy,
-    frictional and viscous dissipation of this step, kn/|l|², sliding flag, elastic normal
-    force, contact flag. Pairs not in contact get all outputs and history zero.
+    (rad/s), the radii (m) and, with dashpots, m* (kg); hs: history (shear force on j,
+    rolling moment on j, viscous force on j of the previous step), updated in place; o:
+    force on j, torques on i and j. Pairs not in contact get all outputs and history zero.
+
+    out (``NACC`` slots) receives the chunk's sums: out[0:9] = Σ f ⊗ l (row major, f the
+    force on j), then the stored elastic energy, the frictional and viscous dissipation of
+    this step, the number of contacts, Σ elastic normal force, Σ kn l_a⁴/|l|² for a = x,
+    y, z (the packing's axial contact stiffness times V) and the number of sliding contacts.
     """
-    hertz = lp[LAW_HERTZ] > 0.0
+    hertz, per_radius, kn0, knr, ks0, ksr, inv_ks0, estar, gstar = _law_constants(lp)
     damped = lp[LAW_ZETA_N] > 0.0 or lp[LAW_ZETA_T] > 0.0
-    kn0, knr, ks0, ksr = lp[LAW_KN], lp[LAW_KN_PER_R], lp[LAW_KS], lp[LAW_KS_PER_R]
-    per_radius = knr != 0.0 or ksr != 0.0
-    inv_ks0 = 1.0 / ks0 if ks0 > 0.0 else 0.0
-    estar, gstar, mu = lp[LAW_ESTAR], lp[LAW_GSTAR], lp[LAW_MU]
+    mu = lp[LAW_MU]
     zeta_n, zeta_t = lp[LAW_ZETA_N], lp[LAW_ZETA_T]
-    # the law switches are loop-invariant: LLVM unswitches them into separate loops
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
+    eel = dfr = dvi = ncon = sfc = k0 = k1 = k2 = nslip = 0.0
     # an unsigned index spares Numba's negative-index wraparound, which blocks vectorising
     for q in range(p1 - p0):
         p = uint64(p0) + uint64(q)
@@ -284,26 +327,8 @@ def contact_forces(lp, dt, p0, p1, g, hs, o, r):
         vtx = vx - vn * nx
         vty = vy - vn * ny
         vtz = vz - vn * nz
-        if hertz:
-            sq = math.sqrt(ri * rj / rsum * delta)
-            kn = 2.0 * estar * sq
-            ks = 8.0 * gstar * sq
-            inv_ks = 1.0 / max(ks, 1e-300)
-            fne = (2.0 / 3.0) * kn * delta
-            e_n = 0.4 * fne * delta
-        elif per_radius:
-            reff = 2.0 * ri * rj / rsum
-            kn = kn0 + knr * reff
-            ks = ks0 + ksr * reff
-            inv_ks = 1.0 / ks
-            fne = kn * delta
-            e_n = 0.5 * fne * delta
-        else:
-            kn = kn0
-            ks = ks0
-            inv_ks = inv_ks0
-            fne = kn * delta
-            e_n = 0.5 * fne * delta
+        kn, ks, inv_ks, fne, e_n = _stiffness(hertz, per_radius, kn0, knr, ks0, ksr, inv_ks0,
+                                              estar, gstar, ri, rj, rsum, delta)
         cn = 0.0
         ct0 = 0.0
         if damped:
@@ -374,44 +399,18 @@ def contact_forces(lp, dt, p0, p1, g, hs, o, r):
         qx = ny * ftz - nz * fty
         qy = nz * ftx - nx * ftz
         qz = nx * fty - ny * ftx
-        o[0, p] = fn * nx + ftx
-        o[1, p] = fn * ny + fty
-        o[2, p] = fn * nz + ftz
+        fx = fn * nx + ftx
+        fy = fn * ny + fty
+        fz = fn * nz + ftz
+        o[0, p] = fx
+        o[1, p] = fy
+        o[2, p] = fz
         o[3, p] = -ai * qx
         o[4, p] = -ai * qy
         o[5, p] = -ai * qz
         o[6, p] = -aj * qx
         o[7, p] = -aj * qy
         o[8, p] = -aj * qz
-        r[R_EEL, q] = (e_n + e_t) * c
-        r[R_DFRIC, q] = dfric * c
-        r[R_DVISC, q] = dvisc
-        r[R_KD, q] = kn * inv * inv * c
-        r[R_SLIP, q] = c if (slide and fne > 0.0 and mu > 0.0) else 0.0
-        r[R_FNE, q] = fne * c
-        r[R_CONTACT, q] = c
-
-
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
-def chunk_statistics(p0, p1, g, o, r, out):
-    """Sums over pairs p0..p1−1 of a chunk (after ``contact_forces``): out[0:9] = Σ f ⊗ l
-    (row major), then stored elastic energy, frictional and viscous dissipation, contacts,
-    Σ elastic normal force, Σ kn l_a⁴/|l|² for a = x, y, z (the packing's axial contact
-    stiffness times V) and sliding contacts.
-
-    Only these sums may be reassociated ("reassoc"), which lets LLVM vectorise them; the
-    order is still fixed by the code, so results stay bit-identical from run to run and
-    for any number of threads."""
-    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
-    eel = dfr = dvi = ncon = sfc = k0 = k1 = k2 = nslip = 0.0
-    for q in range(p1 - p0):
-        p = uint64(p0) + uint64(q)
-        lx = g[0, q]
-        ly = g[1, q]
-        lz = g[2, q]
-        fx = o[0, p]
-        fy = o[1, p]
-        fz = o[2, p]
         s0 += fx * lx
         s1 += fx * ly
         s2 += fx * lz
@@ -421,16 +420,16 @@ def chunk_statistics(p0, p1, g, o, r, out):
         s6 += fz * lx
         s7 += fz * ly
         s8 += fz * lz
-        eel += r[R_EEL, q]
-        dfr += r[R_DFRIC, q]
-        dvi += r[R_DVISC, q]
-        ncon += r[R_CONTACT, q]
-        sfc += r[R_FNE, q]
-        kd = r[R_KD, q]
+        eel += (e_n + e_t) * c
+        dfr += dfric * c
+        dvi += dvisc
+        ncon += c
+        sfc += fne * c
+        kd = kn * inv * inv * c
         k0 += kd * (lx * lx) * (lx * lx)
         k1 += kd * (ly * ly) * (ly * ly)
         k2 += kd * (lz * lz) * (lz * lz)
-        nslip += r[R_SLIP, q]
+        nslip += c if (slide and fne > 0.0 and mu > 0.0) else 0.0
     out[0] = s0
     out[1] = s1
     out[2] = s2
@@ -451,32 +450,34 @@ def chunk_statistics(p0, p1, g, o, r, out):
     out[17] = nslip
 
 
-@njit(cache=True, error_model="numpy")
-def rolling_moments(lp, dt, p0, p1, g, hs, o, r):
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def rolling_moments(lp, dt, p0, p1, g, hs, o, out):
     """Elastic–perfectly-plastic rolling resistance of pairs p0..p1−1 (after
-    ``contact_forces``; same arrays): adds the moment on j to the torques, its stored energy
-    and its slip dissipation (exact for the incremental spring, as for sliding)."""
-    mu_r, kr_f, hertz = lp[LAW_MU_R], lp[LAW_KR], lp[LAW_HERTZ] > 0.0
-    gstar, ks0, ksr = lp[LAW_GSTAR], lp[LAW_KS], lp[LAW_KS_PER_R]
+    ``contact_forces``; same arrays): adds the moment on j to the torques, and its stored
+    energy and slip dissipation (exact for the incremental spring, as for sliding) to the
+    chunk sums out[9] and out[10]."""
+    hertz, per_radius, kn0, knr, ks0, ksr, inv_ks0, estar, gstar = _law_constants(lp)
+    mu_r, kr_f = lp[LAW_MU_R], lp[LAW_KR]
+    eel = 0.0
+    dfr = 0.0
     for q in range(p1 - p0):
         p = uint64(p0) + uint64(q)
         lx = g[0, q]
         ly = g[1, q]
         lz = g[2, q]
-        d = math.sqrt(lx * lx + ly * ly + lz * lz)
+        ri = g[G_RI, q]
+        rj = g[G_RJ, q]
+        rsum = ri + rj
+        d2 = lx * lx + ly * ly + lz * lz
+        c = 1.0 if d2 < rsum * rsum else 0.0
+        d = math.sqrt(d2)
         nx = lx / d
         ny = ly / d
         nz = lz / d
-        ri = g[G_RI, q]
-        rj = g[G_RJ, q]
-        rstar = ri * rj / (ri + rj)
-        fne = r[R_FNE, q]
-        c = r[R_CONTACT, q]
-        if hertz:
-            delta = max(ri + rj - d, 0.0)
-            ks = 8.0 * gstar * math.sqrt(rstar * delta)
-        else:
-            ks = ks0 + ksr * 2.0 * rstar
+        delta = max(rsum - d, 0.0)
+        rstar = ri * rj / rsum
+        kn, ks, inv_ks, fne, e_n = _stiffness(hertz, per_radius, kn0, knr, ks0, ksr, inv_ks0,
+                                              estar, gstar, ri, rj, rsum, delta)
         kr = max(kr_f * ks * rstar * rstar, 1e-300)
         mx = hs[3, p]
         my = hs[4, p]
@@ -492,16 +493,16 @@ def rolling_moments(lp, dt, p0, p1, g, hs, o, r):
         tx = m0x - kr * (wrx - wdn * nx) * dt
         ty = m0y - kr * (wry - wdn * ny) * dt
         tz = m0z - kr * (wrz - wdn * nz) * dt
-        mmax = mu_r * fne * rstar
+        mmax = mu_r * fne * c * rstar
         m2 = tx * tx + ty * ty + tz * tz
         slide = m2 > mmax * mmax
         cap = (mmax / math.sqrt(m2) if slide else 1.0) * c
         mx = tx * cap
         my = ty * cap
         mz = tz * cap
-        r[R_DFRIC, q] += ((tx - mx) * (m0x + mx) + (ty - my) * (m0y + my)
-                          + (tz - mz) * (m0z + mz)) * 0.5 / kr
-        r[R_EEL, q] += 0.5 * (mx * mx + my * my + mz * mz) / kr
+        dfr += ((tx - mx) * (m0x + mx) + (ty - my) * (m0y + my)
+                + (tz - mz) * (m0z + mz)) * 0.5 / kr
+        eel += 0.5 * (mx * mx + my * my + mz * mz) / kr
         hs[3, p] = mx
         hs[4, p] = my
         hs[5, p] = mz
@@ -511,3 +512,5 @@ def rolling_moments(lp, dt, p0, p1, g, hs, o, r):
         o[6, p] += mx
         o[7, p] += my
         o[8, p] += mz
+    out[9] += eel
+    out[10] += dfr

@@ -30,7 +30,7 @@ from .bodies import Particles
 from .clumps import Clumps, body_arrays, rotation_matrix, split_spherical
 from .cell import validate as _validate_cell, volume as _volume, log_strain, engineering_strain
 from .contact import ContactLaw
-from .layout import (LAW_ZETA_N, LAW_ZETA_T, G_ROWS, R_ROWS, PCOLS, PR, PV, PM, PW, PI,
+from .layout import (LAW_ZETA_N, LAW_ZETA_T, G_ROWS, PCOLS, PR, PV, PM, PW, PI,
                      StepStatus)
 from .pairs import spatial_order
 from .state import EngineState
@@ -244,7 +244,6 @@ class Simulation:
     def _init_runtime(self):
         # not state: rebuilt after a checkpoint load
         self._scratch_g = None
-        self._scratch_r = None
         self.kernel_calls = 0
         self._last_kernel = None
         self._cost = {}           # wall s per step of each compilation, as measured
@@ -367,7 +366,6 @@ class Simulation:
             # per-thread chunk scratch, indexed by numba.get_thread_id() in the pair loop
             nt = numba.config.NUMBA_NUM_THREADS
             self._scratch_g = np.empty((nt, G_ROWS, K.PAIR_CHUNK))
-            self._scratch_r = np.empty((nt, R_ROWS, K.PAIR_CHUNK))
         bar = None
         if progress:
             try:
@@ -399,7 +397,7 @@ class Simulation:
                 kernel = self._kernel(kind, nthreads)
                 tk = _time.perf_counter()
                 code = kernel(nstep, self.dim, self.dt, self.skin, self.local_damping, lp,
-                              self._scratch_g, self._scratch_r, *a.arrays())
+                              self._scratch_g, *a.arrays())
                 tk = _time.perf_counter() - tk
                 self.kernel_calls += 1
                 ran = int(a.acc[K.A_STEP]) - before

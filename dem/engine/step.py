@@ -32,11 +32,11 @@ import math
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, uint64
 
 from .cell import inverse3
 from .clumps import body_loads, free_rotation, place_members, quat_matrix, wrap_bodies
-from .contact import contact_forces, rolling_moments, chunk_statistics
+from .contact import contact_forces, rolling_moments
 from .layout import (A_D_DAMP, A_D_FRIC, A_D_VISC, A_E_EL, A_KE_R, A_KE_T, A_MAXD2, A_NC,
                      A_NPAIRS, A_NREB, A_REBUILD, A_SLIP, A_STEP, A_STIFF, A_STRESS, A_SUMFC,
                      A_SUMFI, A_TIME, A_UNBAL, A_VOL, A_VSPREV, A_W, G_MSTAR, G_RI, G_RJ,
@@ -98,15 +98,16 @@ def _reduce(i, o, pair_off, adj_off, adj, frc):
     tx = 0.0
     ty = 0.0
     tz = 0.0
-    for p in range(pair_off[i], pair_off[i + 1]):
+    # unsigned indices spare Numba's negative-index wraparound on every load
+    for p in range(uint64(pair_off[i]), uint64(pair_off[i + 1])):
         fx -= o[0, p]
         fy -= o[1, p]
         fz -= o[2, p]
         tx += o[3, p]
         ty += o[4, p]
         tz += o[5, p]
-    for e in range(adj_off[i], adj_off[i + 1]):
-        p = adj[e]
+    for e in range(uint64(adj_off[i]), uint64(adj_off[i + 1])):
+        p = uint64(adj[e])
         fx += o[0, p]
         fy += o[1, p]
         fz += o[2, p]
@@ -122,11 +123,11 @@ def _reduce(i, o, pair_off, adj_off, adj, frc):
     return fx, fy, fz, tx, ty, tz
 
 
-def _advance(nsteps, dim, dt, skin, damp, lp, gs, rs,
+def _advance(nsteps, dim, dt, skin, damp, lp, gs,
              pdat, inv, frc, disp, pij, hs, o, adj, pair_off, adj_off, new_ij, new_off,
              h, hstart, hbuild, lgrad, mode, target, rate, spar, acc, grp, bdat, mdat, boff,
              bsum):
-    # the parameters after ``rs`` are the fields of ``state.EngineState``, in order
+    # the parameters after ``gs`` are the fields of ``state.EngineState``, in order
     n = pdat.shape[0]
     nb = bdat.shape[0]
     nfree = n - mdat.shape[0]
@@ -210,7 +211,6 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs, rs,
             # gather (scalar) into this thread's scratch, then the branch-free force loop
             tid = _thread_id()
             g = gs[tid]
-            r = rs[tid]
             for p in range(p0, p1):
                 q = p - p0
                 i = pij[p, 0]
@@ -235,10 +235,9 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs, rs,
                 g[G_RJ, q] = pdat[j, PR]
                 if damped:
                     g[G_MSTAR, q] = pdat[i, PM] * pdat[j, PM] / (pdat[i, PM] + pdat[j, PM])
-            contact_forces(lp, dt, p0, p1, g, hs, o, r)
+            contact_forces(lp, dt, p0, p1, g, hs, o, cacc[c])
             if rolling:
-                rolling_moments(lp, dt, p0, p1, g, hs, o, r)
-            chunk_statistics(p0, p1, g, o, r, cacc[c])
+                rolling_moments(lp, dt, p0, p1, g, hs, o, cacc[c])
         for q in range(NACC):
             tot[q] = 0.0
         for c in range(nchunk):
@@ -290,7 +289,8 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs, rs,
             dd = 0.0
             sumf = 0.0
             dmax = 0.0
-            for i in range(i0, i1):
+            for ii in range(i1 - i0):
+                i = uint64(i0) + uint64(ii)
                 fx, fy, fz, tx, ty, tz = _reduce(i, o, pair_off, adj_off, adj, frc)
                 sumf += math.sqrt(fx * fx + fy * fy + fz * fz)
                 imdt = inv[i, 0] * dt

@@ -309,7 +309,7 @@ def test_kernel_arguments_are_the_state_fields_in_order():
     from dem.engine import step
     from dem.engine.state import EngineState
     params = list(inspect.signature(step._advance).parameters)
-    assert params[params.index("rs") + 1:] == list(EngineState.names())
+    assert params[params.index("gs") + 1:] == list(EngineState.names())
 
 
 def test_step_status_codes_are_named():
