@@ -12,7 +12,8 @@ runs the *base tree's own* benchmark script and the current tree's one in altern
 subprocesses (the order swaps every round, so a drift in host speed hits both equally),
 each with its own Numba cache and one thread:
 
-* ``dem``: ``dem_throughput.py --n 2000 --steps 2000 --threads 1 --repeat 3`` → key
+* ``dem``: ``dem_throughput.py --n N --steps 2000 --threads 1 --repeat 3`` (``--n``,
+  default 2000) → key
   ``particle_steps_per_s`` (the first call in a tree also compacts and caches its packing:
   about a minute for an old tree);
 * ``constitutive``: ``constitutive_speed.py --n 20000 --repeat 5`` → the ``implicit_*_1t``
@@ -61,9 +62,12 @@ def worktree(base: str, cache: Path) -> Path:
     return path
 
 
-def measure(tree: Path, bench: str, cache: Path) -> dict:
-    """One subprocess of ``bench`` in ``tree``: the keys of its JSON line."""
+def measure(tree: Path, bench: str, cache: Path, n: int = 2000) -> dict:
+    """One subprocess of ``bench`` in ``tree``: the keys of its JSON line (``n``: spheres
+    of the DEM scene)."""
     args, pick = BENCHES[bench]
+    if bench == "dem":
+        args = [str(n) if k > 0 and args[k - 1] == "--n" else v for k, v in enumerate(args)]
     env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_NUM_THREADS="1",
                NUMBA_CACHE_DIR=str(cache / "numba" / tree.name))
     env.setdefault("NUMBA_THREADING_LAYER", "omp")
@@ -81,23 +85,27 @@ def main(argv=None):
     ap.add_argument("--base", required=True, help="commit to compare with (e.g. c902def)")
     ap.add_argument("--bench", default="both", choices=("dem", "constitutive", "both"))
     ap.add_argument("--rounds", type=int, default=5, help="alternations per benchmark (>= 1)")
+    ap.add_argument("--n", type=int, default=2000,
+                    help="spheres of the DEM scene (>= 100; 8000 is the issue's large one)")
     ap.add_argument("--cache", default=str(HERE / ".cache"))
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     if a.rounds < 1:
         raise ValueError(f"--rounds must be >= 1, got {a.rounds}")
+    if a.n < 100:
+        raise ValueError(f"--n must be >= 100 spheres, got {a.n}")
     cache = Path(a.cache).resolve()
     trees = {"base": worktree(a.base, cache), "current": ROOT}
     benches = ["dem", "constitutive"] if a.bench == "both" else [a.bench]
     load0 = os.getloadavg()[0]
-    result = {"base": a.base, "rounds": a.rounds,
+    result = {"base": a.base, "rounds": a.rounds, "n": a.n,
               "layer": os.environ.get("NUMBA_THREADING_LAYER", "omp"), "figures": {}}
     for bench in benches:
         samples = {"base": [], "current": []}
         for r in range(a.rounds):
             order = ("base", "current") if r % 2 == 0 else ("current", "base")
             for who in order:
-                samples[who].append(measure(trees[who], bench, cache))
+                samples[who].append(measure(trees[who], bench, cache, a.n))
         keys = sorted(set(samples["base"][0]) & set(samples["current"][0]))
         for k in keys:
             b = [s[k] for s in samples["base"]]

@@ -24,3 +24,9 @@ def test_rounds_must_be_positive():
     mod = _module()
     with pytest.raises(ValueError, match="--rounds"):
         mod.main(["--base", "HEAD", "--rounds", "0"])
+
+
+def test_scene_size_must_be_sensible():
+    mod = _module()
+    with pytest.raises(ValueError, match="--n"):
+        mod.main(["--base", "HEAD", "--n", "10"])
