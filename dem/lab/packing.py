@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from ..engine.bodies import Particles
-from ..engine.cell import box, face_thickness
+from ..engine.cell import box
 
 
 @njit(cache=True)
@@ -110,32 +110,5 @@ def random_packing(n: int, radius_range=(0.7e-3, 1.3e-3), *, dim: int = 3, densi
     pos, placed = _rsa(radii, full, dim, int(seed) & 0x7FFFFFFF, 100000)
     if placed < n:
         raise ValueError(f"could not place particle {placed} of {n}: lower packing_fraction")
-    cell = box(lengths, dim)
-    perm = spatial_order(pos, cell, 2.0 * radii.max(), dim)
-    return (Particles.create(dim, pos[perm], radii[perm], density), cell)
-
-
-def spatial_order(positions, cell, bin_size: float, dim: int = 3) -> np.ndarray:
-    """Permutation that numbers particles bin by bin (bins of about ``bin_size`` m along
-    each cell vector, the first cell vector slowest), so that particles with nearby
-    indices are neighbours in space. Positions in m, (n, 3); cell vectors as columns.
-
-    Why: pairs are listed by their first particle, and the force reduction reads the
-    outputs of every pair a particle belongs to; in this order those pairs, and the
-    particle rows the pair loop gathers, lie close together in memory. The same packing
-    of 8000 spheres, numbered at random and in this order, one thread, alternated in one
-    process: 1607–1622 µs and 1501–1529 µs per step (5–7 % less); at N = 2000, where
-    everything fits in the caches, no difference (316 and 323 µs). Quasi-static motion is
-    affine plus small fluctuations, so the order stays local through a test. The radii
-    stay uncorrelated with the index (the bins are visited in space, not by size)."""
-    x = np.asarray(positions, dtype=float)
-    h = np.asarray(cell, dtype=float)
-    if not (np.isfinite(bin_size) and bin_size > 0):
-        raise ValueError(f"bin_size must be > 0 m, got {bin_size!r}")
-    s = np.linalg.solve(h, x.T).T  # reduced coordinates, one cell = [0, 1)
-    s -= np.floor(s)
-    key = np.zeros(x.shape[0], dtype=np.int64)
-    for a in range(dim):
-        nb = max(1, int(face_thickness(h, a) / bin_size))
-        key = key * nb + np.minimum((s[:, a] * nb).astype(np.int64), nb - 1)
-    return np.argsort(key, kind="stable")
+    perm = rng.permutation(n)
+    return (Particles.create(dim, pos[perm], radii[perm], density), box(lengths, dim))

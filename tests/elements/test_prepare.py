@@ -167,30 +167,3 @@ def test_fast_approach_stops_before_jamming(mu, z_max):
     assert 1 - sim.porosity == pytest.approx(phi, abs=2e-3)
     assert sim.coordination()["Z"] < z_max
     assert np.max(np.diag(sim.stress)) < 0.5 * 100e3
-
-
-def test_random_packing_numbers_particles_in_space():
-    # consecutive indices are neighbours (spatial_order), so the step kernel's memory
-    # reads stay local; numbered at random, consecutive particles would be a cell width
-    # apart on average. The placement itself is untouched: the same radii.
-    from dem.lab.packing import random_packing, spatial_order
-    parts, cell = random_packing(1500, seed=3)
-    x = parts.positions
-    L = np.diag(cell)
-    d = x[1:] - x[:-1]
-    d -= L * np.round(d / L)
-    step = np.linalg.norm(d, axis=1).mean()
-    rng = np.random.default_rng(0)
-    shuffled = x[rng.permutation(len(x))]
-    e = shuffled[1:] - shuffled[:-1]
-    e -= L * np.round(e / L)
-    assert step < 0.25 * np.linalg.norm(e, axis=1).mean()
-    # the first cell vector is the slowest: the first half of the particles fills the
-    # first half of the cell along x, up to one bin
-    s = (x[:, 0] / L[0]) % 1.0
-    assert np.quantile(s[:750], 0.95) < 0.5 + 2.6 * parts.radius.max() / L[0]
-    again, _ = random_packing(1500, seed=3)
-    np.testing.assert_array_equal(np.sort(again.radius), np.sort(parts.radius))
-    assert np.all(spatial_order(x, cell, 2.0 * parts.radius.max()) == np.arange(len(x)))
-    with pytest.raises(ValueError, match="bin_size"):
-        spatial_order(x, cell, 0.0)
