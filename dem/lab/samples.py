@@ -225,6 +225,10 @@ APPROACH_FRACTION_FRICTIONLESS = {3: 0.57, 2: 0.70}
 def approach_fraction_for(dim: int, mu: float) -> float:
     """The default packing fraction at which the fast approach of :func:`compact` stops
     for contact friction ``mu`` (the preparation friction μ_prep)."""
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+    if not (math.isfinite(mu) and mu >= 0):
+        raise ValueError(f"mu must be a finite friction coefficient >= 0, got {mu!r}")
     table = APPROACH_FRACTION_FRICTIONLESS if mu == 0.0 else APPROACH_FRACTION
     return table[dim]
 

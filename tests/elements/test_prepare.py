@@ -167,3 +167,14 @@ def test_fast_approach_stops_before_jamming(mu, z_max):
     assert 1 - sim.porosity == pytest.approx(phi, abs=2e-3)
     assert sim.coordination()["Z"] < z_max
     assert np.max(np.diag(sim.stress)) < 0.5 * 100e3
+
+
+def test_approach_fraction_refuses_bad_dim_and_friction():
+    from dem.lab.samples import approach_fraction_for
+    assert approach_fraction_for(3, 0.0) > approach_fraction_for(3, 0.5)
+    with pytest.raises(ValueError, match="dim"):
+        approach_fraction_for(4, 0.0)
+    with pytest.raises(ValueError, match="mu"):
+        approach_fraction_for(3, float("nan"))
+    with pytest.raises(ValueError, match="mu"):
+        approach_fraction_for(3, -0.1)
