@@ -13,7 +13,9 @@ subprocesses (the order swaps every round, so a drift in host speed hits both eq
 each with its own Numba cache and one thread:
 
 * ``dem``: ``dem_throughput.py --n N --steps 2000 --threads 1 --repeat 3`` (``--n``,
-  default 2000) → key
+  default 2000), the current tree timing the base tree's cached packing (``--packing``;
+  ``same_packing`` says whether it could read it) → keys ``pairs_per_particle`` (a check:
+  ratio 1 on the same packing) and
   ``particle_steps_per_s`` (the first call in a tree also compacts and caches its packing:
   about a minute for an old tree);
 * ``constitutive``: ``constitutive_speed.py --n 20000 --repeat 5`` → the ``implicit_*_1t``
@@ -39,7 +41,9 @@ ROOT = HERE.parent
 
 BENCHES = {
     "dem": (["benchmarks/dem_throughput.py", "--n", "2000", "--steps", "2000", "--threads", "1",
-             "--repeat", "3", "--json"], lambda d: {"particle_steps_per_s": d["particle_steps_per_s"]}),
+             "--repeat", "3", "--json"],
+            lambda d: {"particle_steps_per_s": d["particle_steps_per_s"],
+                       "pairs_per_particle": d["pairs_per_particle"]}),
     "constitutive": (["benchmarks/constitutive_speed.py", "--n", "20000", "--repeat", "5", "--json"],
                      lambda d: {k: v for k, v in d["updates_per_s"].items()
                                 if k.endswith("_1t") and (k.startswith("implicit_")
@@ -62,12 +66,22 @@ def worktree(base: str, cache: Path) -> Path:
     return path
 
 
-def measure(tree: Path, bench: str, cache: Path, n: int = 2000) -> dict:
+def base_packing(tree: Path, n: int) -> Path | None:
+    """The compacted packing the base tree's DEM benchmark cached (newest first)."""
+    found = sorted((tree / "benchmarks" / ".cache").glob(f"peritriax_d3_n{n}_s1*.npz"),
+                   key=lambda f: f.stat().st_mtime)
+    return found[-1] if found else None
+
+
+def measure(tree: Path, bench: str, cache: Path, n: int = 2000,
+            packing: Path | None = None) -> dict:
     """One subprocess of ``bench`` in ``tree``: the keys of its JSON line (``n``: spheres
-    of the DEM scene)."""
+    of the DEM scene; ``packing``: a compacted packing to time instead of the tree's own)."""
     args, pick = BENCHES[bench]
     if bench == "dem":
         args = [str(n) if k > 0 and args[k - 1] == "--n" else v for k, v in enumerate(args)]
+        if packing is not None:
+            args = args + ["--packing", str(packing)]
     env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_NUM_THREADS="1",
                NUMBA_CACHE_DIR=str(cache / "numba" / tree.name))
     env.setdefault("NUMBA_THREADING_LAYER", "omp")
@@ -102,18 +116,31 @@ def main(argv=None):
               "layer": os.environ.get("NUMBA_THREADING_LAYER", "omp"), "figures": {}}
     for bench in benches:
         samples = {"base": [], "current": []}
+        packing = None
         for r in range(a.rounds):
             order = ("base", "current") if r % 2 == 0 else ("current", "base")
             for who in order:
-                samples[who].append(measure(trees[who], bench, cache, a.n))
+                if who == "current" and bench == "dem" and r == 0:
+                    # time the base's own packing: two packings of one seed differ in their
+                    # pairs per particle, and so in particle-steps/s (by 7 % on 2026-12-17)
+                    packing = base_packing(trees["base"], a.n)
+                    if packing is not None:
+                        try:
+                            measure(trees[who], bench, cache, a.n, packing)
+                        except RuntimeError:
+                            packing = None  # a checkpoint this code cannot read
+                    result["same_packing"] = packing is not None
+                samples[who].append(measure(trees[who], bench, cache, a.n,
+                                            packing if who == "current" else None))
         keys = sorted(set(samples["base"][0]) & set(samples["current"][0]))
         for k in keys:
             b = [s[k] for s in samples["base"]]
             c = [s[k] for s in samples["current"]]
+            rd = (lambda x: round(x)) if max(b) >= 1000 else (lambda x: round(x, 3))
             result["figures"][k] = {
-                "base_best": round(max(b)), "current_best": round(max(c)),
-                "base_median": round(statistics.median(b)),
-                "current_median": round(statistics.median(c)),
+                "base_best": rd(max(b)), "current_best": rd(max(c)),
+                "base_median": rd(statistics.median(b)),
+                "current_median": rd(statistics.median(c)),
                 "ratio_best": round(max(c) / max(b), 3),
                 "ratio_median": round(statistics.median(c) / statistics.median(b), 3)}
     result["loadavg"] = [round(load0, 2), round(os.getloadavg()[0], 2)]
@@ -121,7 +148,7 @@ def main(argv=None):
         print(json.dumps(result))
     else:
         for k, v in result["figures"].items():
-            print(f"{k:>28s}  base {v['base_best']:>10d}  now {v['current_best']:>10d}  "
+            print(f"{k:>28s}  base {v['base_best']:>10}  now {v['current_best']:>10}  "
                   f"×{v['ratio_best']:.2f} (medians ×{v['ratio_median']:.2f})")
         print(f"load average {result['loadavg']}")
     return 0
