@@ -67,8 +67,10 @@ def worktree(base: str, cache: Path) -> Path:
 
 
 def base_packing(tree: Path, n: int) -> Path | None:
-    """The compacted packing the base tree's DEM benchmark cached (newest first)."""
-    found = sorted((tree / "benchmarks" / ".cache").glob(f"peritriax_d3_n{n}_s1*.npz"),
+    """The compacted packing the base tree's DEM benchmark cached (the newest, if several)."""
+    cache = tree / "benchmarks" / ".cache"
+    found = sorted([*cache.glob(f"peritriax_d3_n{n}_s1.npz"),
+                    *cache.glob(f"peritriax_d3_n{n}_s1_*.npz")],
                    key=lambda f: f.stat().st_mtime)
     return found[-1] if found else None
 
@@ -120,18 +122,21 @@ def main(argv=None):
         for r in range(a.rounds):
             order = ("base", "current") if r % 2 == 0 else ("current", "base")
             for who in order:
-                if who == "current" and bench == "dem" and r == 0:
+                if who == "base" or bench != "dem":
+                    samples[who].append(measure(trees[who], bench, cache, a.n))
+                    continue
+                if r == 0:
                     # time the base's own packing: two packings of one seed differ in their
                     # pairs per particle, and so in particle-steps/s (by 7 % on 2026-12-17)
                     packing = base_packing(trees["base"], a.n)
-                    if packing is not None:
-                        try:
-                            measure(trees[who], bench, cache, a.n, packing)
-                        except RuntimeError:
-                            packing = None  # a checkpoint this code cannot read
-                    result["same_packing"] = packing is not None
-                samples[who].append(measure(trees[who], bench, cache, a.n,
-                                            packing if who == "current" else None))
+                try:
+                    samples[who].append(measure(trees[who], bench, cache, a.n, packing))
+                except RuntimeError:
+                    if packing is None:
+                        raise
+                    packing = None  # a checkpoint this code cannot read: its own packing
+                    samples[who].append(measure(trees[who], bench, cache, a.n))
+                result["same_packing"] = packing is not None
         keys = sorted(set(samples["base"][0]) & set(samples["current"][0]))
         for k in keys:
             b = [s[k] for s in samples["base"]]

@@ -256,6 +256,7 @@ def _stiffness(hertz, per_radius, kn0, knr, ks0, ksr, inv_ks0, estar, gstar, ri,
 
 @njit(cache=True, inline="always")
 def _law_constants(lp):
+    """The packed law's switches and constants that ``_stiffness`` takes (loop-invariant)."""
     hertz = lp[LAW_HERTZ] > 0.0
     kn0, knr, ks0, ksr = lp[LAW_KN], lp[LAW_KN_PER_R], lp[LAW_KS], lp[LAW_KS_PER_R]
     per_radius = knr != 0.0 or ksr != 0.0
@@ -267,7 +268,8 @@ def _law_constants(lp):
 # loop body, in a fixed order chosen at compile time): results stay bit-identical from run to
 # run and for any number of threads, and differ from strict left-to-right evaluation by
 # round-off only. Fusing the sums into the force loop spares writing seven per-pair rows and
-# reading them back (about a fifth of the loop's time, measured).
+# reading them back in a second loop (N = 2000 microbenchmark: 147 against 153 µs for the
+# two loops; a whole serial step 370–393 against 395–437 µs).
 @njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def contact_forces(lp, dt, p0, p1, g, hs, o, out):
     """Forces of pairs p0..p1−1 and their chunk sums, branch-free so that LLVM vectorises

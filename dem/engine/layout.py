@@ -47,9 +47,10 @@ LAW_SIZE = 12
 
 # ---- per-pair rows (structure of arrays: row = quantity, column = pair) ------------------
 # Persistent: the history ``hs`` and the force outputs ``o`` read by the per-particle
-# reduction. The gathered inputs ``g`` live only in a per-thread chunk scratch (the
-# statistics are summed in the force loop itself, never stored per pair); radii and masses are gathered with the positions (same cache lines), which
-# is cheaper than keeping per-pair constants in memory.
+# reduction. The gathered inputs ``g`` live only in a per-thread chunk scratch (the chunk
+# statistics are summed in the force loop itself, never stored per pair); radii and masses
+# are gathered with the positions (same cache lines), which is cheaper than keeping
+# per-pair constants in memory.
 HIST_ROWS = 9                      # shear force, rolling moment, viscous force (on j)
 O_ROWS = 9                         # force on j (0:3), torque on i (3:6), torque on j (6:9)
 G_ROWS = 15                        # l (0:3), v_j − v_i incl. affine (3:6), w_i (6:9),

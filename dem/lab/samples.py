@@ -217,7 +217,7 @@ def body_scale(sim: Simulation) -> tuple[float, float]:
 #: al. 2008, PRL 101, 018301: 0.550), disks ~0.76: 0.50 and 0.70 (``APPROACH_FRACTION``).
 #: Frictionless spheres jam only at random close packing, ~0.64 (O'Hern et al. 2003, PRE
 #: 68, 011306): their approach goes on to 0.57 (``APPROACH_FRACTION_FRICTIONLESS``;
-#: measured, N = 2000, seeds 0-5: 23 % fewer compaction steps, the same mean e0).
+#: measured, N = 2000, seeds 0-9: 22 % fewer compaction steps, the same mean e0).
 APPROACH_FRACTION = {3: 0.50, 2: 0.70}
 APPROACH_FRACTION_FRICTIONLESS = {3: 0.57, 2: 0.70}
 
