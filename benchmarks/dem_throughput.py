@@ -72,7 +72,8 @@ def main(argv=None):
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
     # keyed by the sources of generation and compaction too: a packing made by other code
-    # is another scene (the approach of 2026-12-17 gave the same seed 9 % more pairs)
+    # is another scene (seed 1 compacted by three versions: 2.975, 3.187, 3.236 pairs per
+    # particle; round-off alone sends a compaction elsewhere)
     import hashlib
     import dem.lab.packing as _packing
     import dem.lab.samples as _samples
