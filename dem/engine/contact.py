@@ -3,7 +3,8 @@
 The Python side is a set of frozen dataclasses (``LinearNormal``, ``HertzNormal``,
 ``CoulombTangential``, ``MindlinTangential``, ``RollingResistance``) assembled into a
 ``ContactLaw``; ``ContactLaw.to_array()`` packs it into the flat float64 vector the Numba
-kernel reads (indices ``LAW_*``). The kernel ``pair_force`` evaluates one contact.
+kernel reads (indices ``LAW_*``); ``pair_loops`` gives the pair loops compiled for one kind
+of law.
 
 Sign conventions (kernel level)
 -------------------------------
@@ -256,12 +257,31 @@ def _stiffness(hertz, per_radius, kn0, knr, ks0, ksr, inv_ks0, estar, gstar, ri,
 
 @njit(cache=True, inline="always")
 def _law_constants(lp):
-    """The packed law's switches and constants that ``_stiffness`` takes (loop-invariant)."""
-    hertz = lp[LAW_HERTZ] > 0.0
+    """The packed law's constants that ``_stiffness`` takes (loop-invariant)."""
     kn0, knr, ks0, ksr = lp[LAW_KN], lp[LAW_KN_PER_R], lp[LAW_KS], lp[LAW_KS_PER_R]
-    per_radius = knr != 0.0 or ksr != 0.0
     inv_ks0 = 1.0 / ks0 if ks0 > 0.0 else 0.0
-    return hertz, per_radius, kn0, knr, ks0, ksr, inv_ks0, lp[LAW_ESTAR], lp[LAW_GSTAR]
+    return kn0, knr, ks0, ksr, inv_ks0, lp[LAW_ESTAR], lp[LAW_GSTAR]
+
+
+# ---- one compilation of the pair loops per kind of law ----------------------------------
+# The law's switches are compile-time constants of each compilation (globals rebound by
+# ``threads.renamed``; Numba freezes globals). As run-time switches they were not unswitched
+# (LLVM leaves a loop this long alone), so the vector code computed every law's square roots
+# and divisions for every pair — Zen 2's divider is what the loop waits on: the linear
+# undamped loop does 3 of the 6 (serial step 356 → 329 µs, N = 2000).
+LAW_KINDS = ("linear", "linear_per_radius", "hertz_mindlin")
+_HERTZ = False
+_PER_RADIUS = False
+_DAMPED = False
+
+
+def law_kind(lp) -> tuple[int, bool]:
+    """(index into ``LAW_KINDS``, dashpots on) of a packed law."""
+    if lp[LAW_HERTZ] > 0.0:
+        kind = 2
+    else:
+        kind = 1 if (lp[LAW_KN_PER_R] != 0.0 or lp[LAW_KS_PER_R] != 0.0) else 0
+    return kind, bool(lp[LAW_ZETA_N] > 0.0 or lp[LAW_ZETA_T] > 0.0)
 
 
 # ``reassoc`` lets LLVM vectorise the chunk sums (it may regroup them, and other sums of the
@@ -270,10 +290,9 @@ def _law_constants(lp):
 # round-off only. Fusing the sums into the force loop spares writing seven per-pair rows and
 # reading them back in a second loop (N = 2000 microbenchmark: 147 against 153 µs for the
 # two loops; a whole serial step 370–393 against 395–437 µs).
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
-def contact_forces(lp, dt, p0, p1, g, hs, o, out):
+def _contact_forces(lp, dt, p0, p1, g, hs, o, out):
     """Forces of pairs p0..p1−1 and their chunk sums, branch-free so that LLVM vectorises
-    the loop (the law switches are loop-invariant and get unswitched).
+    the loop; compiled once per kind of law (``pair_loops``), and ``lp`` must be of that kind.
 
     lp: the packed law as a tuple (``tuple(law.to_array())``); g: chunk scratch (column
     p − p0, rows ``G_*``) with the branch vector l = x_j − x_i (m), the relative velocity
@@ -287,8 +306,8 @@ def contact_forces(lp, dt, p0, p1, g, hs, o, out):
     this step, the number of contacts, Σ elastic normal force, Σ kn l_a⁴/|l|² for a = x,
     y, z (the packing's axial contact stiffness times V) and the number of sliding contacts.
     """
-    hertz, per_radius, kn0, knr, ks0, ksr, inv_ks0, estar, gstar = _law_constants(lp)
-    damped = lp[LAW_ZETA_N] > 0.0 or lp[LAW_ZETA_T] > 0.0
+    hertz, per_radius, damped = _HERTZ, _PER_RADIUS, _DAMPED
+    kn0, knr, ks0, ksr, inv_ks0, estar, gstar = _law_constants(lp)
     mu = lp[LAW_MU]
     zeta_n, zeta_t = lp[LAW_ZETA_N], lp[LAW_ZETA_T]
     s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
@@ -452,13 +471,13 @@ def contact_forces(lp, dt, p0, p1, g, hs, o, out):
     out[17] = nslip
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
-def rolling_moments(lp, dt, p0, p1, g, hs, o, out):
+def _rolling_moments(lp, dt, p0, p1, g, hs, o, out):
     """Elastic–perfectly-plastic rolling resistance of pairs p0..p1−1 (after
     ``contact_forces``; same arrays): adds the moment on j to the torques, and its stored
     energy and slip dissipation (exact for the incremental spring, as for sliding) to the
-    chunk sums out[9] and out[10]."""
-    hertz, per_radius, kn0, knr, ks0, ksr, inv_ks0, estar, gstar = _law_constants(lp)
+    chunk sums out[9] and out[10]. Compiled once per kind of law, as ``_contact_forces``."""
+    hertz, per_radius = _HERTZ, _PER_RADIUS
+    kn0, knr, ks0, ksr, inv_ks0, estar, gstar = _law_constants(lp)
     mu_r, kr_f = lp[LAW_MU_R], lp[LAW_KR]
     eel = 0.0
     dfr = 0.0
@@ -516,3 +535,24 @@ def rolling_moments(lp, dt, p0, p1, g, hs, o, out):
         o[8, p] += mz
     out[9] += eel
     out[10] += dfr
+
+
+_loops = {}
+
+
+def pair_loops(kind: int, damped: bool):
+    """(contact_forces, rolling_moments) compiled for one kind of law (``law_kind``)."""
+    from .threads import renamed
+    if kind not in (0, 1, 2):
+        raise ValueError(f"kind must be 0, 1 or 2 (an index into LAW_KINDS), got {kind!r}")
+    consts = dict(_HERTZ=kind == 2, _PER_RADIUS=kind == 1, _DAMPED=bool(damped))
+    # reassoc: see the comment above ``_contact_forces``
+    jit = njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+    if kind not in _loops:  # the rolling loop has no dashpots
+        _loops[kind] = jit(renamed(_rolling_moments, "rolling_moments_" + LAW_KINDS[kind],
+                                   **consts))
+    key = (kind, bool(damped))
+    if key not in _loops:
+        tag = LAW_KINDS[kind] + ("_damped" if damped else "")
+        _loops[key] = jit(renamed(_contact_forces, "contact_forces_" + tag, **consts))
+    return _loops[key], _loops[kind]

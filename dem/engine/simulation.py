@@ -394,7 +394,7 @@ class Simulation:
                 if retiming:
                     nstep = min(nstep, RETIME_SAMPLE)
                     self._since_retime = 0
-                kernel = self._kernel(kind, nthreads)
+                kernel = self._kernel(kind, nthreads, lp)
                 tk = _time.perf_counter()
                 code = kernel(nstep, self.dim, self.dt, self.skin, self.local_damping, lp,
                               self._scratch_g, *a.arrays())
@@ -464,12 +464,12 @@ class Simulation:
             self._retiming = True
         return best, (nthreads if best == "parallel" else 1)
 
-    def _kernel(self, kind: str, nthreads: int):
+    def _kernel(self, kind: str, nthreads: int, lp):
         _step.raise_vectoriser_budget()
         if kind == "parallel" and numba.get_num_threads() != nthreads:
             numba.set_num_threads(nthreads)
         self._last_kernel = (kind, nthreads)
-        return _step.advance_parallel if kind == "parallel" else _step.advance_serial
+        return _step.kernel(kind == "parallel", lp)
 
     def threading(self) -> dict:
         """How the last ``run`` stepped: kernel ("parallel"/"serial"), threads, Numba's

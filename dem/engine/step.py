@@ -36,11 +36,11 @@ from numba import njit, prange, uint64
 
 from .cell import inverse3
 from .clumps import body_loads, free_rotation, place_members, quat_matrix, wrap_bodies
-from .contact import contact_forces, rolling_moments
+from .contact import law_kind, pair_loops, LAW_KINDS
 from .layout import (A_D_DAMP, A_D_FRIC, A_D_VISC, A_E_EL, A_KE_R, A_KE_T, A_MAXD2, A_NC,
                      A_NPAIRS, A_NREB, A_REBUILD, A_SLIP, A_STEP, A_STIFF, A_STRESS, A_SUMFC,
                      A_SUMFI, A_TIME, A_UNBAL, A_VOL, A_VSPREV, A_W, G_MSTAR, G_RI, G_RJ,
-                     LAW_MU_R, LAW_ZETA_N, LAW_ZETA_T, NACC, PAIR_CHUNK, PART_CHUNK, PI, PM,
+                     LAW_MU_R, NACC, PAIR_CHUNK, PART_CHUNK, PI, PM,
                      PR, PV, PW, ST_DONE, ST_NON_FINITE, ST_PAIR_CAPACITY, ST_STOPPED,
                      BODY_CHUNK, BM, BQ, BL, BI, BW, BV, BX, BS_F, BS_T, BS_C)
 from .pairs import (build_pairs, build_pairs_parallel, build_adjacency, image_shifts,
@@ -74,7 +74,10 @@ def _no_thread():
     return 0
 
 
-_thread_id = _no_thread  # rebound for each compilation of the step kernel (end of module)
+# rebound for each compilation of the step kernel (``kernel`` at the end of the module)
+_thread_id = _no_thread
+contact_forces = rolling_moments = None   # the pair loops of one kind of law
+_DAMPED = False                            # that law has dashpots
 
 
 @njit(cache=True, error_model="numpy")
@@ -139,7 +142,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
         rmax = max(rmax, pdat[i, PR])
     lmax = 2.0 * rmax + skin
     rolling = lp[LAW_MU_R] > 0.0
-    damped = lp[LAW_ZETA_N] > 0.0 or lp[LAW_ZETA_T] > 0.0
+    damped = _DAMPED
     nchunk_part = (nfree + PART_CHUNK - 1) // PART_CHUNK
     nchunk_body = (nb + BODY_CHUNK - 1) // BODY_CHUNK
     cbody = np.empty((nchunk_body, 8))
@@ -465,14 +468,32 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
     return ST_DONE
 
 
-# One source, two compilations: the serial one avoids waking threads for small systems
-# or single-thread runs; both give bit-identical results (the chunking is the same).
-# The serial one must not call numba.get_thread_id: outside a parallel compilation that
-# call binds the address of the threading layer's function into the code, and a kernel
-# loaded from the on-disk cache in another process then jumps to a stale address and
-# crashes (seen with every layer, Numba 0.68.1).
-advance_parallel = njit(parallel=True, cache=True, error_model="numpy")(
-    renamed(_advance, "advance_parallel", _thread_id=numba.get_thread_id,
-             build_pairs=build_pairs_parallel))
-advance_serial = njit(parallel=False, cache=True, error_model="numpy")(
-    renamed(_advance, "advance_serial", _thread_id=_no_thread))
+# One source, compiled per (serial | parallel, kind of law): the serial compilation avoids
+# waking threads for small systems or single-thread runs, and both give bit-identical results
+# (the chunking is the same); the law's kind and dashpot switch are compile-time constants so
+# that the force loop computes only what its law needs (``contact.pair_loops``). Each
+# compilation is made when first asked for, so a user of one law compiles one kernel (or
+# two, with threads), as before. The serial one must not call numba.get_thread_id: outside
+# a parallel compilation that call binds the address of the threading layer's function into
+# the code, and a kernel loaded from the on-disk cache in another process then jumps to a
+# stale address and crashes (seen with every layer, Numba 0.68.1).
+_kernels = {}
+
+
+def kernel(parallel: bool, lp):
+    """The step kernel (``_advance``) compiled for the packed law ``lp`` (its kind and
+    dashpot switch), parallel or serial."""
+    kind, damped = law_kind(lp)
+    key = (bool(parallel), kind, damped)
+    if key not in _kernels:
+        forces, rolling = pair_loops(kind, damped)
+        name = ("advance_" + ("parallel_" if parallel else "serial_") + LAW_KINDS[kind]
+                + ("_damped" if damped else ""))
+        if parallel:
+            extra = dict(_thread_id=numba.get_thread_id, build_pairs=build_pairs_parallel)
+        else:
+            extra = dict(_thread_id=_no_thread)
+        _kernels[key] = njit(parallel=bool(parallel), cache=True, error_model="numpy")(
+            renamed(_advance, name, contact_forces=forces, rolling_moments=rolling,
+                    _DAMPED=damped, **extra))
+    return _kernels[key]

@@ -336,9 +336,11 @@ def compile_notice(sim=None, stream=None) -> bool:
     Returns whether it printed."""
     import sys
     from ..engine import step as _step
-    kernels = [_step.advance_serial]
+    from ..engine.contact import ContactLaw
+    lp = tuple((sim.law if sim is not None else ContactLaw()).to_array())
+    kernels = [_step.kernel(False, lp)]
     if sim is None or sim.n >= 1000:  # the engine may choose (and time) the parallel one
-        kernels.append(_step.advance_parallel)
+        kernels.append(_step.kernel(True, lp))
     if not numba_cache_cold(*kernels):
         return False
     print(f"compiling the DEM kernels, once: ~{30 * len(kernels)} s (Numba caches them "
