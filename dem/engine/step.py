@@ -214,11 +214,14 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
             # gather (scalar) into this thread's scratch, then the branch-free force loop
             tid = _thread_id()
             g = gs[tid]
-            for p in range(p0, p1):
-                q = p - p0
-                i = pij[p, 0]
-                j = pij[p, 1]
-                k = pij[p, 2]
+            # unsigned indices spare the negative-index wraparound of every load (the
+            # gather is a quarter of the step)
+            for qq in range(p1 - p0):
+                q = uint64(qq)
+                p = uint64(p0) + q
+                i = uint64(pij[p, 0])
+                j = uint64(pij[p, 1])
+                k = uint64(pij[p, 2])
                 lx = pdat[j, 0] - pdat[i, 0] + table[k, 0]
                 ly = pdat[j, 1] - pdat[i, 1] + table[k, 1]
                 lz = pdat[j, 2] - pdat[i, 2] + table[k, 2]
