@@ -287,9 +287,11 @@ def law_kind(lp) -> tuple[int, bool]:
 # ``reassoc`` lets LLVM vectorise the chunk sums (it may regroup them, and other sums of the
 # loop body, in a fixed order chosen at compile time): results stay bit-identical from run to
 # run and for any number of threads, and differ from strict left-to-right evaluation by
-# round-off only. Fusing the sums into the force loop spares writing seven per-pair rows and
-# reading them back in a second loop (N = 2000 microbenchmark: 147 against 153 µs for the
-# two loops; a whole serial step 370–393 against 395–437 µs).
+# round-off only; ``contract`` lets it fuse multiplications and additions into FMAs (the
+# loop had none: 286–289 against 290–293 µs a step). Fusing the sums into the force loop
+# spares writing seven per-pair rows and reading them back in a second loop (N = 2000
+# microbenchmark: 147 against 153 µs for the two loops; a whole serial step 370–393
+# against 395–437 µs).
 def _contact_forces(lp, dt, p0, p1, g, hs, o, out):
     """Forces of pairs p0..p1−1 and their chunk sums, branch-free so that LLVM vectorises
     the loop; compiled once per kind of law (``pair_loops``), and ``lp`` must be of that kind.
@@ -546,8 +548,8 @@ def pair_loops(kind: int, damped: bool):
     if kind not in (0, 1, 2):
         raise ValueError(f"kind must be 0, 1 or 2 (an index into LAW_KINDS), got {kind!r}")
     consts = dict(_HERTZ=kind == 2, _PER_RADIUS=kind == 1, _DAMPED=bool(damped))
-    # reassoc: see the comment above ``_contact_forces``
-    jit = njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+    # reassoc and contract: see the comment above ``_contact_forces``
+    jit = njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
     if kind not in _loops:  # the rolling loop has no dashpots
         _loops[kind] = jit(renamed(_rolling_moments, "rolling_moments_" + LAW_KINDS[kind],
                                    **consts))
