@@ -539,12 +539,33 @@ def _rolling_moments(lp, dt, p0, p1, g, hs, o, out):
     out[10] += dfr
 
 
+_budget_raised = False
+
+
+def raise_vectoriser_budget():
+    """Let LLVM vectorise the force loop. It reads and writes some twenty rows of per-pair
+    arrays; Numba cannot tell LLVM that they do not overlap, so the loop vectoriser must test
+    it at run time, and its default budget for such tests (8 comparisons) is far too small:
+    it would silently fall back to scalar code, 2–3× slower. The options matter only when a
+    kernel is compiled (not when it is loaded from the cache), so ``pair_loops`` calls this
+    before it hands out a loop (and ``Simulation`` before its first step) rather than at
+    import: importing grainlaw changes no LLVM setting.
+    They stay set for the rest of the process; they only allow more run-time alias checks."""
+    global _budget_raised
+    if not _budget_raised:
+        import llvmlite.binding as llvm
+        llvm.set_option("", "-runtime-memory-check-threshold=4096")
+        llvm.set_option("", "-vectorize-memory-check-threshold=4096")
+        _budget_raised = True
+
+
 _loops = {}
 
 
 def pair_loops(kind: int, damped: bool):
     """(contact_forces, rolling_moments) compiled for one kind of law (``law_kind``)."""
     from .threads import renamed
+    raise_vectoriser_budget()  # before anything is compiled: a cached loop stays as it is
     if kind not in (0, 1, 2):
         raise ValueError(f"kind must be 0, 1 or 2 (an index into LAW_KINDS), got {kind!r}")
     consts = dict(_HERTZ=kind == 2, _PER_RADIUS=kind == 1, _DAMPED=bool(damped))

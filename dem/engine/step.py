@@ -36,7 +36,7 @@ from numba import njit, prange, uint64
 
 from .cell import inverse3
 from .clumps import body_loads, free_rotation, place_members, quat_matrix, wrap_bodies
-from .contact import law_kind, pair_loops, LAW_KINDS
+from .contact import law_kind, pair_loops, raise_vectoriser_budget, LAW_KINDS  # noqa: F401
 from .layout import (A_D_DAMP, A_D_FRIC, A_D_VISC, A_E_EL, A_KE_R, A_KE_T, A_MAXD2, A_NC,
                      A_NPAIRS, A_NREB, A_REBUILD, A_SLIP, A_STEP, A_STIFF, A_STRESS, A_SUMFC,
                      A_SUMFI, A_TIME, A_UNBAL, A_VOL, A_VSPREV, A_W, G_MSTAR, G_RI, G_RJ,
@@ -48,25 +48,6 @@ from .pairs import (build_pairs, build_pairs_parallel, build_adjacency, image_sh
 from .threads import renamed
 from .servo import servo_rates, stop_reached
 
-
-
-_budget_raised = False
-
-
-def raise_vectoriser_budget():
-    """Let LLVM vectorise the force loop. It reads and writes some twenty rows of per-pair
-    arrays; Numba cannot tell LLVM that they do not overlap, so the loop vectoriser must test
-    it at run time, and its default budget for such tests (8 comparisons) is far too small:
-    it would silently fall back to scalar code, 2–3× slower. The options matter only when a
-    kernel is compiled (not when it is loaded from the cache), so ``Simulation`` calls this
-    before its first step rather than at import: importing grainlaw changes no LLVM setting.
-    They stay set for the rest of the process; they only allow more run-time alias checks."""
-    global _budget_raised
-    if not _budget_raised:
-        import llvmlite.binding as llvm
-        llvm.set_option("", "-runtime-memory-check-threshold=4096")
-        llvm.set_option("", "-vectorize-memory-check-threshold=4096")
-        _budget_raised = True
 
 
 @njit(cache=True)

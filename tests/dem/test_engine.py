@@ -334,3 +334,60 @@ def test_pair_arrays_grow_keeping_the_listed_pairs():
     assert np.array_equal(st.o[:, :k], before["o"][:, :k])
     assert np.array_equal(st.adj[:k], before["adj"][:k])
     assert set(EngineState.names()) <= set(st.as_dict())
+
+
+@pytest.mark.parametrize("law_name", ["linear", "per_radius", "hertz", "linear_damped",
+                                      "hertz_damped"])
+def test_each_kind_of_law_gets_its_own_force_loop(law_name):
+    """The force loop is compiled once per kind of law with its switches as constants
+    (``contact.pair_loops``): each kind's normal force on an approaching pair must be its
+    own formula, so a law dispatched to the wrong loop fails here."""
+    from dem import HertzNormal, MindlinTangential
+    from dem.engine import step
+    from dem.engine.contact import law_kind, pair_loops, LAW_KINDS
+    r, rho, delta, vn0, zeta = 1e-3, 2650.0, 1e-5, 0.05, 0.3
+    x = np.array([[5e-3, 5e-3, 5e-3], [5e-3 + 2 * r - delta, 5e-3, 5e-3]])
+    v = np.array([[0.0, 0.0, 0.0], [-vn0, 0.0, 0.0]])   # j approaches i
+    m_star = 0.5 * rho * 4.0 / 3.0 * math.pi * r ** 3
+    damping = zeta if law_name.endswith("_damped") else 0.0
+    if law_name.startswith("hertz"):
+        normal = HertzNormal(youngs_modulus=70e9, poisson=0.25, damping=damping)
+        law = ContactLaw(normal, MindlinTangential(mu=0.5))
+        kn = 2 * normal.e_star * math.sqrt(r / 2 * delta)
+        fn = 4 / 3 * normal.e_star * math.sqrt(r / 2) * delta ** 1.5
+    elif law_name == "per_radius":
+        law = ContactLaw(LinearNormal(kn=None, modulus=2e8), CoulombTangential(mu=0.5))
+        kn = 2e8 * r        # r_eff = 2 r r / (r + r) = r
+        fn = kn * delta
+    else:
+        law = ContactLaw(LinearNormal(kn=2e5, damping=damping), CoulombTangential(mu=0.5))
+        kn = 2e5
+        fn = kn * delta
+    fn += 2 * damping * math.sqrt(m_star * kn) * vn0  # the dashpot resists the approach
+    lp = law.to_array()
+    kind, damped = law_kind(lp)
+    assert LAW_KINDS[kind] == {"linear": "linear", "per_radius": "linear_per_radius",
+                               "hertz": "hertz_mindlin"}[law_name.replace("_damped", "")]
+    assert damped == (damping > 0)
+    # the step kernel of this law is named after its kind (made lazily, compiled on first call)
+    assert step.kernel(False, tuple(lp)).py_func.__name__ == (
+        "advance_serial_" + LAW_KINDS[kind] + ("_damped" if damped else ""))
+    # one approaching pair through this kind's force loop (cheaper to compile than a kernel)
+    forces, _ = pair_loops(kind, damped)
+    g = np.zeros((L.G_ROWS, L.PAIR_CHUNK))
+    g[0:3, 0] = x[1] - x[0]
+    g[3:6, 0] = v[1] - v[0]
+    g[L.G_RI, 0] = g[L.G_RJ, 0] = r
+    g[L.G_MSTAR, 0] = m_star
+    hs, o, out = np.zeros((L.HIST_ROWS, 1)), np.zeros((L.O_ROWS, 1)), np.zeros(L.NACC)
+    forces(tuple(lp), 1e-7, 0, 1, g, hs, o, out)
+    f = o[0:3, 0]       # force on j, along +x (from i to j)
+    assert f[0] == pytest.approx(fn, rel=1e-9)
+    assert abs(f[1]) + abs(f[2]) < 1e-12 * fn
+    assert out[12] == 1.0           # one contact
+
+
+def test_pair_loops_refuse_an_unknown_kind():
+    from dem.engine.contact import pair_loops
+    with pytest.raises(ValueError, match="kind must be 0, 1 or 2"):
+        pair_loops(3, False)
