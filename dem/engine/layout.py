@@ -65,6 +65,7 @@ A_VSPREV = 26          # 9 entries, V σ of the previous step (trapezoidal bound
 A_STIFF = 35           # 3 entries, (1/V) Σ kn n_a² l_a², Pa
 A_SLIP = 38            # contacts at the Coulomb limit (trial shear force above mu f_n)
 A_UNBAL = 39           # unbalanced-force ratio  mean|F_i| / mean|f_c|
+A_MAXD2_2 = 40         # second-largest |u|² of the non-affine displacements since the build
 
 A_SIZE = 48
 

@@ -815,6 +815,11 @@ class Simulation:
         sim.servo = ServoSettings(**meta["servo"])
         sim.wall_time = meta["wall_time"]
         sim.state = EngineState.from_dict(arrays)
+        # the rebuild criterion's two largest displacements, from the displacements themselves
+        # (checkpoints written before the criterion used two kept only the largest)
+        d2 = np.sort(np.einsum("ij,ij->i", sim.state.disp, sim.state.disp))
+        acc = sim.state.acc
+        acc[K.A_MAXD2], acc[K.A_MAXD2_2] = (d2[-1], d2[-2]) if len(d2) > 1 else (d2.max(), 0.0)
         sim._init_runtime()
         return sim
 

@@ -37,7 +37,8 @@ from numba import njit, prange, uint64
 from .cell import inverse3
 from .clumps import body_loads, free_rotation, place_members, quat_matrix, wrap_bodies
 from .contact import law_kind, pair_loops, raise_vectoriser_budget, LAW_KINDS  # noqa: F401
-from .layout import (A_D_DAMP, A_D_FRIC, A_D_VISC, A_E_EL, A_KE_R, A_KE_T, A_MAXD2, A_NC,
+from .layout import (A_D_DAMP, A_D_FRIC, A_D_VISC, A_E_EL, A_KE_R, A_KE_T, A_MAXD2, A_MAXD2_2,
+                     A_NC,
                      A_NPAIRS, A_NREB, A_REBUILD, A_SLIP, A_STEP, A_STIFF, A_STRESS, A_SUMFC,
                      A_SUMFI, A_TIME, A_UNBAL, A_VOL, A_VSPREV, A_W, G_MSTAR, G_RI, G_RJ,
                      LAW_MU_R, NACC, PAIR_CHUNK, PART_CHUNK, PI, PM,
@@ -70,6 +71,14 @@ def _leapfrog(f, v, im_dt, damp):
     fd = -damp * abs(f) * math.copysign(1.0, v + 0.5 * f * im_dt)
     vn = v + (f + fd) * im_dt
     return vn, v * vn, -fd * (v + vn)
+
+
+@njit(cache=True, inline="always")
+def _top2(first, second, x):
+    """The two largest of (first >= second) and x."""
+    if x > first:
+        return x, first
+    return first, max(second, x)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -146,7 +155,11 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
                 if a == b:
                     s -= 1.0
                 fnorm += s * s
-        if acc[A_REBUILD] > 0.0 or 2.0 * math.sqrt(acc[A_MAXD2]) + math.sqrt(fnorm) * lmax > skin:
+        # a pair's gap has closed by at most |u_i| + |u_j| (non-affine displacements since the
+        # build) plus the affine part: the two largest |u| bound the first term — not twice the
+        # largest, which one rattler makes far too cautious (settling: a rebuild every 19 steps)
+        umax = math.sqrt(acc[A_MAXD2]) + math.sqrt(acc[A_MAXD2_2])
+        if acc[A_REBUILD] > 0.0 or umax + math.sqrt(fnorm) * lmax > skin:
             hinv = np.empty((3, 3))
             inverse3(h, hinv)
             wrap_positions(pdat, h, hinv, dim)
@@ -173,6 +186,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
             acc[A_REBUILD] = 0.0
             acc[A_NREB] += 1.0
             acc[A_MAXD2] = 0.0
+            acc[A_MAXD2_2] = 0.0
             for i in range(n):
                 disp[i, 0] = 0.0
                 disp[i, 1] = 0.0
@@ -276,6 +290,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
             dd = 0.0
             sumf = 0.0
             dmax = 0.0
+            dsec = 0.0
             for ii in range(i1 - i0):
                 i = uint64(i0) + uint64(ii)
                 fx, fy, fz, tx, ty, tz = _reduce(i, o, pair_off, adj_off, adj, frc)
@@ -312,13 +327,13 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
                 pdat[i, 0] = x0 + ((l00 * x0 + l01 * x1 + l02 * x2) + vx) * dt
                 pdat[i, 1] = x1 + ((l10 * x0 + l11 * x1 + l12 * x2) + vy) * dt
                 pdat[i, 2] = x2 + ((l20 * x0 + l21 * x1 + l22 * x2) + vz) * dt
-                if d2 > dmax:
-                    dmax = d2
+                dmax, dsec = _top2(dmax, dsec, d2)
             cpart[c, 0] = 0.5 * ket
             cpart[c, 1] = 0.5 * ker
             cpart[c, 2] = 0.5 * dt * dd
             cpart[c, 3] = sumf
             cpart[c, 4] = dmax
+            cpart[c, 5] = dsec
         if nb > 0:
             for a in range(3):
                 for b in range(3):
@@ -333,6 +348,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
                 dd = 0.0
                 sumf = 0.0
                 dmax = 0.0
+                dsec = 0.0
                 for b in range(c * BODY_CHUNK, min(nb, (c + 1) * BODY_CHUNK)):
                     fx = bsum[b, BS_F]
                     fy = bsum[b, BS_F + 1]
@@ -393,35 +409,39 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
                         disp[i, 1] = uy
                         disp[i, 2] = uz
                         d2 = ux * ux + uy * uy + uz * uz
-                        if d2 > dmax:
-                            dmax = d2
+                        dmax, dsec = _top2(dmax, dsec, d2)
                 cbody[c, 0] = 0.5 * ket
                 cbody[c, 1] = 0.5 * ker
                 cbody[c, 2] = 0.5 * dt * dd
                 cbody[c, 3] = sumf
                 cbody[c, 4] = dmax
+                cbody[c, 5] = dsec
         ket = 0.0
         ker = 0.0
         dd = 0.0
         sumf = 0.0
-        dmax = acc[A_MAXD2]
+        dmax = 0.0
+        dsec = 0.0
         for c in range(nchunk_body):
             ket += cbody[c, 0]
             ker += cbody[c, 1]
             dd += cbody[c, 2]
             sumf += cbody[c, 3]
-            dmax = max(dmax, cbody[c, 4])
+            dmax, dsec = _top2(dmax, dsec, cbody[c, 4])
+            dmax, dsec = _top2(dmax, dsec, cbody[c, 5])
         for c in range(nchunk_part):
             ket += cpart[c, 0]
             ker += cpart[c, 1]
             dd += cpart[c, 2]
             sumf += cpart[c, 3]
-            dmax = max(dmax, cpart[c, 4])
+            dmax, dsec = _top2(dmax, dsec, cpart[c, 4])
+            dmax, dsec = _top2(dmax, dsec, cpart[c, 5])
         acc[A_KE_T] = ket
         acc[A_KE_R] = ker
         acc[A_D_DAMP] += dd
         acc[A_SUMFI] = sumf
         acc[A_MAXD2] = dmax
+        acc[A_MAXD2_2] = dsec
         if acc[A_NC] > 0 and acc[A_SUMFC] > 0:
             acc[A_UNBAL] = (sumf / (nfree + nb)) / (acc[A_SUMFC] / acc[A_NC])
         else:

@@ -391,3 +391,28 @@ def test_pair_loops_refuse_an_unknown_kind():
     from dem.engine.contact import pair_loops
     with pytest.raises(ValueError, match="kind must be 0, 1 or 2"):
         pair_loops(3, False)
+
+
+def test_no_contact_is_missed_between_list_builds():
+    """The list is rebuilt when the two largest non-affine displacements since the build
+    plus the affine part could have closed a listed-out gap by the skin; every pair that
+    overlaps at the start of a step must then be in that step's list (brute force, minimum
+    image, 1500 steps of a fast, compressed gas)."""
+    sim = _gas(3, n=80, seed=4)
+    sim.control(strain_rate={"11": 50.0, "22": 50.0, "33": 50.0})
+    st = sim.state
+    checked = 0
+    for _ in range(1500):
+        x = st.pdat[:, :3].copy()
+        r = st.pdat[:, L.PR].copy()
+        h = st.h.copy()
+        sim.run(1)
+        s = x @ np.linalg.inv(h).T
+        ds = s[None, :, :] - s[:, None, :]
+        ds -= np.round(ds)
+        d = np.linalg.norm(ds @ h.T, axis=2)
+        i, j = np.nonzero(np.triu(d < r[:, None] + r[None, :], 1))
+        listed = {(int(a), int(b)) for a, b in st.pij[:st.npairs, :2]}
+        assert {(int(a), int(b)) for a, b in zip(i, j)} <= listed
+        checked += len(i)
+    assert checked > 500 and st.acc[L.A_NREB] > 10
