@@ -213,14 +213,12 @@ class ContactLaw:
         ``overlap_fraction`` of the largest radius (1 % by default, far beyond a quasi-static
         packing's typical 0.1 %).
         """
-        a = self.to_array()
-        if a[LAW_HERTZ] > 0:
-            rs = 0.5 * r_max
-            d = overlap_fraction * r_max
-            return 2 * a[LAW_ESTAR] * math.sqrt(rs * d), 8 * a[LAW_GSTAR] * math.sqrt(rs * d)
-        kn = a[LAW_KN] + a[LAW_KN_PER_R] * r_max
-        ks = a[LAW_KS] + a[LAW_KS_PER_R] * r_max
-        return kn, ks
+        lp = self.to_array()
+        kind, _ = law_kind(lp)
+        # the kernels' own spring laws, for two spheres of the largest radius
+        kn, ks, _, _, _ = _stiffness(kind == 2, kind == 1, *_law_constants(lp), r_max, r_max,
+                                     2.0 * r_max, overlap_fraction * r_max)
+        return float(kn), float(ks)
 
 
 # Per-pair data is structure-of-arrays (row = quantity, column = pair) so that the force
