@@ -66,19 +66,25 @@ def _add_pair(i, j, k, new_ij, n):
 
 
 @njit(cache=True, error_model="numpy")
-def _carry_history(p, new_ij, new_hist, old_ij, old_hist, old_off):
-    """History of new pair p: that of the same (i, j) among the old pairs of i, else zero.
-    History rows are structure-of-arrays (hist[component, pair]), so walking p in order
-    writes every row as a stream."""
-    i = new_ij[p, 0]
-    j = new_ij[p, 1]
-    for q in range(old_off[i], old_off[i + 1]):
-        if old_ij[q, 1] == j:
+def _carry_history(p0, p1, new_ij, new_hist, old_ij, old_hist, old_off):
+    """History of new pairs p0..p1−1: that of the same (i, j) among the old pairs of i, else
+    zero. History rows are structure-of-arrays (hist[component, pair]), so walking p in
+    order writes every row as a stream. (Called per range, not per pair: each call of a
+    Numba function increments and decrements its arrays' reference counts, atomically.)"""
+    for p in range(p0, p1):
+        i = new_ij[p, 0]
+        j = new_ij[p, 1]
+        q_old = -1
+        for q in range(old_off[i], old_off[i + 1]):
+            if old_ij[q, 1] == j:
+                q_old = q
+                break
+        if q_old >= 0:
             for c in range(new_hist.shape[0]):
-                new_hist[c, p] = old_hist[c, q]
-            return
-    for c in range(new_hist.shape[0]):
-        new_hist[c, p] = 0.0
+                new_hist[c, p] = old_hist[c, q_old]
+        else:
+            for c in range(new_hist.shape[0]):
+                new_hist[c, p] = 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -138,6 +144,7 @@ def _search_bins(b_lo, b_hi, nb, offs, noff, cnt, members, xs, gs, h, skin, raw,
 # bins are searched in this many chunks (whatever the thread count, so that the order of
 # discovery, and with it every result, is the same for any number of threads)
 SEARCH_CHUNKS = 32
+MERGE_CHUNK = 512  # pairs per call of the history merge
 
 
 def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new_hist, new_off):
@@ -191,8 +198,7 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
                     count = _add_pair(i, j, bk, new_ij, count)
         new_off[n] = min(count, cap)
         if count <= cap:
-            for p in range(count):
-                _carry_history(p, new_ij, new_hist, old_ij, old_hist, old_off)
+            _carry_history(0, count, new_ij, new_hist, old_ij, old_hist, old_off)
         return count
 
     # a sparse system (a gas, two bodies in a big cell) needs no more bins than particles:
@@ -305,8 +311,10 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
             new_ij[d, 1] = raw[q, 1]
             new_ij[d, 2] = raw[q, 2]
             put[i] = d + 1
-    for p in prange(total):
-        _carry_history(p, new_ij, new_hist, old_ij, old_hist, old_off)
+    nmerge = (total + MERGE_CHUNK - 1) // MERGE_CHUNK
+    for c in prange(nmerge):
+        _carry_history(c * MERGE_CHUNK, min(total, (c + 1) * MERGE_CHUNK), new_ij, new_hist,
+                       old_ij, old_hist, old_off)
     return total
 
 
