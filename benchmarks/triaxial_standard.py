@@ -24,6 +24,7 @@ import json
 import sys
 import time
 
+import numba
 import numpy as np
 
 
@@ -48,6 +49,10 @@ def main(argv=None):
                    local_damping=0.2)
     s.control(stress={"11": 1e3, "22": 1e3, "33": 1e3})
     s.run(10)
+    if (a.threads or numba.get_num_threads()) > 1:
+        # the engine may choose its parallel kernel for 2000 spheres: compile that one too
+        s.kernel_choice = "parallel"
+        s.run(10)
     from dem.lab.samples import prepare
     from dem.lab.runner import run
     from constitutive.paths import triaxial_compression
