@@ -266,7 +266,7 @@ def _law_constants(lp):
 # ``threads.renamed``; Numba freezes globals). As run-time switches they were not unswitched
 # (LLVM leaves a loop this long alone), so the vector code computed every law's square roots
 # and divisions for every pair — Zen 2's divider is what the loop waits on: the linear
-# undamped loop does 3 of the 6 (serial step 356 → 329 µs, N = 2000).
+# undamped loop does 3 of the 6 (serial step, N = 2000: 344–355 → 305–318 µs).
 LAW_KINDS = ("linear", "linear_per_radius", "hertz_mindlin")
 _HERTZ = False
 _PER_RADIUS = False
@@ -274,7 +274,9 @@ _DAMPED = False
 
 
 def law_kind(lp) -> tuple[int, bool]:
-    """(index into ``LAW_KINDS``, dashpots on) of a packed law."""
+    """(index into ``LAW_KINDS``, dashpots on) of a packed law (``ContactLaw.to_array()``)."""
+    if len(lp) != LAW_SIZE:
+        raise ValueError(f"lp must be a packed ContactLaw of {LAW_SIZE} numbers, got {len(lp)}")
     if lp[LAW_HERTZ] > 0.0:
         kind = 2
     else:
@@ -546,8 +548,8 @@ def raise_vectoriser_budget():
     it at run time, and its default budget for such tests (8 comparisons) is far too small:
     it would silently fall back to scalar code, 2–3× slower. The options matter only when a
     kernel is compiled (not when it is loaded from the cache), so ``pair_loops`` calls this
-    before it hands out a loop (and ``Simulation`` before its first step) rather than at
-    import: importing grainlaw changes no LLVM setting.
+    before it hands out a loop (``step.kernel`` asks it for one before it compiles a
+    kernel) rather than at import: importing grainlaw changes no LLVM setting.
     They stay set for the rest of the process; they only allow more run-time alias checks."""
     global _budget_raised
     if not _budget_raised:
@@ -557,7 +559,8 @@ def raise_vectoriser_budget():
         _budget_raised = True
 
 
-_loops = {}
+_force_loops = {}     # (kind, damped) -> contact_forces
+_rolling_loops = {}   # kind -> rolling_moments (the rolling loop has no dashpots)
 
 
 def pair_loops(kind: int, damped: bool):
@@ -569,11 +572,11 @@ def pair_loops(kind: int, damped: bool):
     consts = dict(_HERTZ=kind == 2, _PER_RADIUS=kind == 1, _DAMPED=bool(damped))
     # reassoc and contract: see the comment above ``_contact_forces``
     jit = njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
-    if kind not in _loops:  # the rolling loop has no dashpots
-        _loops[kind] = jit(renamed(_rolling_moments, "rolling_moments_" + LAW_KINDS[kind],
-                                   **consts))
+    if kind not in _rolling_loops:
+        _rolling_loops[kind] = jit(renamed(_rolling_moments,
+                                           "rolling_moments_" + LAW_KINDS[kind], **consts))
     key = (kind, bool(damped))
-    if key not in _loops:
+    if key not in _force_loops:
         tag = LAW_KINDS[kind] + ("_damped" if damped else "")
-        _loops[key] = jit(renamed(_contact_forces, "contact_forces_" + tag, **consts))
-    return _loops[key], _loops[kind]
+        _force_loops[key] = jit(renamed(_contact_forces, "contact_forces_" + tag, **consts))
+    return _force_loops[key], _rolling_loops[kind]

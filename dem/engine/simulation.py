@@ -465,7 +465,6 @@ class Simulation:
         return best, (nthreads if best == "parallel" else 1)
 
     def _kernel(self, kind: str, nthreads: int, lp):
-        _step.raise_vectoriser_budget()
         if kind == "parallel" and numba.get_num_threads() != nthreads:
             numba.set_num_threads(nthreads)
         self._last_kernel = (kind, nthreads)
@@ -817,9 +816,9 @@ class Simulation:
         sim.state = EngineState.from_dict(arrays)
         # the rebuild criterion's two largest displacements, from the displacements themselves
         # (checkpoints written before the criterion used two kept only the largest)
-        d2 = np.sort(np.einsum("ij,ij->i", sim.state.disp, sim.state.disp))
-        acc = sim.state.acc
-        acc[K.A_MAXD2], acc[K.A_MAXD2_2] = (d2[-1], d2[-2]) if len(d2) > 1 else (d2.max(), 0.0)
+        d2 = np.sort(np.concatenate(([0.0, 0.0], np.einsum("ij,ij->i", sim.state.disp,
+                                                            sim.state.disp))))
+        sim.state.acc[K.A_MAXD2], sim.state.acc[K.A_MAXD2_2] = d2[-1], d2[-2]
         sim._init_runtime()
         return sim
 

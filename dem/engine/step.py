@@ -36,11 +36,10 @@ from numba import njit, prange, uint64
 
 from .cell import inverse3
 from .clumps import body_loads, free_rotation, place_members, quat_matrix, wrap_bodies
-from .contact import law_kind, pair_loops, raise_vectoriser_budget, LAW_KINDS  # noqa: F401
+from .contact import law_kind, pair_loops, LAW_KINDS
 from .layout import (A_D_DAMP, A_D_FRIC, A_D_VISC, A_E_EL, A_KE_R, A_KE_T, A_MAXD2, A_MAXD2_2,
-                     A_NC,
-                     A_NPAIRS, A_NREB, A_REBUILD, A_SLIP, A_STEP, A_STIFF, A_STRESS, A_SUMFC,
-                     A_SUMFI, A_TIME, A_UNBAL, A_VOL, A_VSPREV, A_W, G_MSTAR, G_RI, G_RJ,
+                     A_NC, A_NPAIRS, A_NREB, A_REBUILD, A_SLIP, A_STEP, A_STIFF, A_STRESS,
+                     A_SUMFC, A_SUMFI, A_TIME, A_UNBAL, A_VOL, A_VSPREV, A_W, G_MSTAR, G_RI, G_RJ,
                      LAW_MU_R, NACC, PAIR_CHUNK, PART_CHUNK, PI, PM,
                      PR, PV, PW, ST_DONE, ST_NON_FINITE, ST_PAIR_CAPACITY, ST_STOPPED,
                      BODY_CHUNK, BM, BQ, BL, BI, BW, BV, BX, BS_F, BS_T, BS_C)

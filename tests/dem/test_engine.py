@@ -388,9 +388,11 @@ def test_each_kind_of_law_gets_its_own_force_loop(law_name):
 
 
 def test_pair_loops_refuse_an_unknown_kind():
-    from dem.engine.contact import pair_loops
+    from dem.engine.contact import law_kind, pair_loops
     with pytest.raises(ValueError, match="kind must be 0, 1 or 2"):
         pair_loops(3, False)
+    with pytest.raises(ValueError, match="lp must be a packed ContactLaw"):
+        law_kind(np.zeros(3))
 
 
 def test_no_contact_is_missed_between_list_builds():
