@@ -88,57 +88,104 @@ def _carry_history(p0, p1, new_ij, new_hist, old_ij, old_hist, old_off):
 
 
 @njit(cache=True, error_model="numpy")
-def _search_bins(b_lo, b_hi, nb, offs, noff, cnt, members, xs, gs, h, skin, raw, r0, r1):
+def _search_bins(b_lo, b_hi, nb, dim, rows, cnt, members, xs, gs, h, skin, raw, r0, r1):
     """Pairs within the cut-off found from bins b_lo..b_hi−1 (half shell), written as
     (i, j, image) with i < j to raw[r0:r1] in order of discovery. Returns how many were
-    found; past r1 they are counted, not written."""
+    found; past r1 they are counted, not written.
+
+    A bin's neighbours are taken a *row* at a time: along the last binned axis the bins
+    b − 1, b, b + 1 are contiguous in the bin-ordered candidates, so a row is one range (two
+    where it wraps round the cell) instead of three short loops — a fifth less time for the
+    search of 2000 spheres (629 → 496 µs). ``rows`` holds the (plane) offsets of the half
+    shell's rows (``half_shell_rows``); rows[0] = (0, 0) is the bin's own row, searched
+    from the bin itself forwards. (Bins of half a cut-off, searched two out, hold half the
+    candidates but took 1464 µs: the loop set-up per row and bin outweighs them.)"""
     found = 0
+    if dim == 3:
+        n0, n1, nr = nb[0], nb[1], nb[2]
+    else:
+        n0, n1, nr = 1, nb[0], nb[1]
     for b in range(b_lo, b_hi):
-        b0 = b // (nb[1] * nb[2])
-        b1 = (b // nb[2]) % nb[1]
-        b2 = b % nb[2]
-        for o in range(noff):
-            c0 = b0 + offs[o, 0]
-            c1 = b1 + offs[o, 1]
-            c2 = b2 + offs[o, 2]
-            k0 = -1 if c0 < 0 else (1 if c0 >= nb[0] else 0)
-            k1 = -1 if c1 < 0 else (1 if c1 >= nb[1] else 0)
-            k2 = -1 if c2 < 0 else (1 if c2 >= nb[2] else 0)
-            c0 -= k0 * nb[0]
-            c1 -= k1 * nb[1]
-            c2 -= k2 * nb[2]
-            sx = h[0, 0] * k0 + h[0, 1] * k1 + h[0, 2] * k2
-            sy = h[1, 0] * k0 + h[1, 1] * k1 + h[1, 2] * k2
-            sz = h[2, 0] * k0 + h[2, 1] * k1 + h[2, 2] * k2
-            other = (c0 * nb[1] + c1) * nb[2] + c2
-            kimg = image_index(k0, k1, k2)
-            for m in range(cnt[b], cnt[b + 1]):
-                xi0 = xs[m, 0] - sx
-                xi1 = xs[m, 1] - sy
-                xi2 = xs[m, 2] - sz
-                ri = xs[m, 3] + skin
-                gi = gs[m]
-                start = m + 1 if o == 0 else cnt[other]
-                for m2 in range(start, cnt[other + 1]):
-                    lx = xs[m2, 0] - xi0
-                    ly = xs[m2, 1] - xi1
-                    lz = xs[m2, 2] - xi2
-                    rc = ri + xs[m2, 3]
-                    if lx * lx + ly * ly + lz * lz < rc * rc and gi != gs[m2]:
-                        i = members[m]
-                        j = members[m2]
-                        w = r0 + found
-                        if w < r1:
-                            if i < j:
-                                raw[w, 0] = i
-                                raw[w, 1] = j
-                                raw[w, 2] = kimg
-                            else:  # store it the other way round: l -> -l
-                                raw[w, 0] = j
-                                raw[w, 1] = i
-                                raw[w, 2] = 26 - kimg
-                        found += 1
+        br = b % nr
+        row = b // nr
+        p1 = row % n1
+        p0 = row // n1
+        for o in range(rows.shape[0]):
+            c0 = p0 + rows[o, 0]
+            c1 = p1 + rows[o, 1]
+            k0 = -1 if c0 < 0 else (1 if c0 >= n0 else 0)
+            k1 = -1 if c1 < 0 else (1 if c1 >= n1 else 0)
+            c0 -= k0 * n0
+            c1 -= k1 * n1
+            base = (c0 * n1 + c1) * nr
+            lo = br if o == 0 else br - 1
+            hi = br + 1
+            # the row's pieces: wrapped below (image −1), inside the cell, wrapped above (+1)
+            for piece in range(3):
+                if piece == 0:
+                    if lo >= 0:
+                        continue
+                    f, l, kr = lo + nr, nr - 1, -1
+                elif piece == 1:
+                    f, l, kr = max(lo, 0), min(hi, nr - 1), 0
+                else:
+                    if hi < nr:
+                        continue
+                    f, l, kr = 0, hi - nr, 1
+                if dim == 3:
+                    kx, ky, kz = k0, k1, kr
+                else:
+                    kx, ky, kz = k1, kr, 0
+                sx = h[0, 0] * kx + h[0, 1] * ky + h[0, 2] * kz
+                sy = h[1, 0] * kx + h[1, 1] * ky + h[1, 2] * kz
+                sz = h[2, 0] * kx + h[2, 1] * ky + h[2, 2] * kz
+                kimg = image_index(kx, ky, kz)
+                own = o == 0 and piece == 1
+                q_lo = cnt[base + f]
+                q_hi = cnt[base + l + 1]
+                for m in range(cnt[b], cnt[b + 1]):
+                    xi0 = xs[m, 0] - sx
+                    xi1 = xs[m, 1] - sy
+                    xi2 = xs[m, 2] - sz
+                    ri = xs[m, 3] + skin
+                    gi = gs[m]
+                    start = m + 1 if own else q_lo
+                    for m2 in range(start, q_hi):
+                        lx = xs[m2, 0] - xi0
+                        ly = xs[m2, 1] - xi1
+                        lz = xs[m2, 2] - xi2
+                        rc = ri + xs[m2, 3]
+                        if lx * lx + ly * ly + lz * lz < rc * rc and gi != gs[m2]:
+                            i = members[m]
+                            j = members[m2]
+                            w = r0 + found
+                            if w < r1:
+                                if i < j:
+                                    raw[w, 0] = i
+                                    raw[w, 1] = j
+                                    raw[w, 2] = kimg
+                                else:  # store it the other way round: l -> -l
+                                    raw[w, 0] = j
+                                    raw[w, 1] = i
+                                    raw[w, 2] = 26 - kimg
+                            found += 1
     return found
+
+
+@njit(cache=True, error_model="numpy")
+def half_shell_rows(dim):
+    """Plane offsets of the rows a bin searches (see ``_search_bins``): its own row first,
+    then the rows lexicographically after it (4 in 3D, 1 in 2D)."""
+    if dim == 3:
+        rows = np.zeros((5, 2), np.int64)
+        rows[1, 1] = 1
+        for d1 in range(-1, 2):
+            rows[3 + d1, 0] = 1
+            rows[3 + d1, 1] = d1
+    else:
+        rows = np.zeros((2, 2), np.int64)
+        rows[1, 1] = 1
+    return rows
 
 
 # bins are searched in this many chunks (whatever the thread count, so that the order of
@@ -246,19 +293,9 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
         xs[m, 2] = pdat[i, 2]
         xs[m, 3] = pdat[i, PR]
         gs[m] = grp[i]
-    # half shell: every pair of bins is visited once (13 forward neighbours in 3D, 4 in
-    # 2D, plus the bin itself), so each pair of particles is tested once
-    offs = np.zeros((14, 3), np.int64)
-    noff = 1
-    zr = 1 if dim == 3 else 0
-    for dx in range(-1, 2):
-        for dy in range(-1, 2):
-            for dz in range(-zr, zr + 1):
-                if (dx, dy, dz) > (0, 0, 0):
-                    offs[noff, 0] = dx
-                    offs[noff, 1] = dy
-                    offs[noff, 2] = dz
-                    noff += 1
+    # half shell: every pair of bins is visited once, so each pair of particles is tested
+    # once
+    rows = half_shell_rows(dim)
     # chunks of bins holding about equal numbers of particles; each writes its candidates
     # to a segment of ``raw`` sized by its share of the particles, with headroom
     nch = min(SEARCH_CHUNKS, nbins)
@@ -276,8 +313,8 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
     raw = np.empty((rcap, 3), np.int32)
     found = np.zeros(nch, np.int64)
     for c in prange(nch):
-        found[c] = _search_bins(blo[c], blo[c + 1], nb, offs, noff, cnt, members, xs, gs, h,
-                                skin, raw, seg[c], seg[c + 1])
+        found[c] = _search_bins(blo[c], blo[c + 1], nb, dim, rows, cnt, members, xs, gs,
+                                h, skin, raw, seg[c], seg[c + 1])
     total = 0
     fits = True
     for c in range(nch):
@@ -288,7 +325,7 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
         return total
     if not fits:
         # one chunk found more than its share: search again in one sweep (same order)
-        _search_bins(0, nbins, nb, offs, noff, cnt, members, xs, gs, h, skin, raw, 0, rcap)
+        _search_bins(0, nbins, nb, dim, rows, cnt, members, xs, gs, h, skin, raw, 0, rcap)
         seg[0] = 0
         found[0] = total
         for c in range(1, nch):

@@ -14,6 +14,17 @@ def _system(kind, rng):
     if kind == "uniform":
         n, side = 900, 30e-3
         x = rng.random((n, 3)) * side
+    elif kind.startswith("dense"):
+        # few bins (6 a side: rows wrap round the cell often); the sheared cell tilts them
+        n, side = 900, 15e-3
+        h = np.eye(3) * side
+        if kind == "dense_sheared":
+            h[0, 2] = 0.3 * side
+            h[1, 2] = -0.2 * side
+        pdat = np.zeros((n, PCOLS))
+        pdat[:, :3] = (h @ rng.random((3, n))).T
+        pdat[:, PR] = rng.uniform(0.95e-3, 1.05e-3, n)
+        return pdat, h
     else:
         # a dense cluster of touching spheres in one corner, a thin gas elsewhere: the
         # chunks hold equal numbers of particles, so the cluster's chunks find far more
@@ -31,10 +42,12 @@ def _system(kind, rng):
 
 
 def _brute(pdat, h, skin):
-    x, r, side = pdat[:, :3], pdat[:, PR], np.diag(h)
+    x, r = pdat[:, :3], pdat[:, PR]
     d = x[None, :, :] - x[:, None, :]
-    d -= np.round(d / side) * side                       # nearest image (cubic cell)
-    close = np.linalg.norm(d, axis=2) < r[:, None] + r[None, :] + skin
+    best = np.full(d.shape[:2], np.inf)
+    for k in np.ndindex(3, 3, 3):                        # nearest of the 27 images
+        best = np.minimum(best, np.linalg.norm(d + h @ (np.array(k) - 1), axis=2))
+    close = best < r[:, None] + r[None, :] + skin
     i, j = np.nonzero(np.triu(close, 1))
     return set(zip(i.tolist(), j.tolist()))
 
@@ -51,7 +64,7 @@ def _build(fn, pdat, h, skin, old=None, cap=None):
     return cnt, new_ij[:cnt].copy(), new_hist[:, :cnt].copy(), new_off.copy()
 
 
-@pytest.mark.parametrize("kind", ["uniform", "cluster"])
+@pytest.mark.parametrize("kind", ["uniform", "cluster", "dense", "dense_sheared"])
 def test_serial_and_parallel_builds_agree_with_brute_force(kind):
     rng = np.random.default_rng(5)
     pdat, h = _system(kind, rng)
