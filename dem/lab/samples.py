@@ -37,6 +37,7 @@ import numpy as np
 
 from ..engine import (Particles, ContactLaw, LinearNormal, CoulombTangential, Simulation,
                       ServoSettings)
+from ..engine.simulation import STABLE_FRACTION
 from .packing import random_packing
 from constitutive.paths import measure
 
@@ -47,6 +48,8 @@ __all__ = ["uniform_radii", "mixture_radii", "generate", "make_law", "compact", 
 #: the "peri-triax" scene of the engine issue (3D, mm spheres)
 PERI_TRIAX = dict(dim=3, radius_range=(0.7e-3, 1.3e-3), density=2650.0, kn=1e5, ks=0.75e5,
                   mu=0.5, mu_prep=0.0, local_damping=0.2, dt=1.5076e-6, p0=100e3)
+#: compaction time step / critical step (``prepare``'s prep_safety)
+PREP_SAFETY = 0.5
 #: 2D biaxial defaults after seed 001 (0.26–0.66 mm diameters, kn = ks = 1e9 N/m per m)
 BIAXIAL_2D = dict(dim=2, radius_range=(0.13e-3, 0.33e-3), density=2650.0, kn=1e9, ks=1e9,
                   mu=0.5, mu_prep=0.0, local_damping=0.7, dt=None, p0=100e3)
@@ -444,7 +447,8 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
             mixture=None, density: float = 2650.0, kn: float | None = None,
             ks: float | None = None, mu: float = 0.5, mu_prep: float = 0.0,
             normal_damping: float = 0.0, local_damping: float | None = None,
-            dt: float | None = None, safety: float = 0.25, seed: int = 0,
+            dt: float | None = None, safety: float = 0.25,
+            prep_safety: float | None = PREP_SAFETY, seed: int = 0,
             method: str = "rsa", packing_fraction: float | None = None,
             tol_stress: float = 0.005, tol_unbalanced: float = 0.01,
             max_steps: int = 2_000_000, servo: ServoSettings | None = None,
@@ -468,6 +472,15 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
         peri-triax scene at I_prep = 1e-3).
     shear_free : hold the shear stresses at zero while settling (default), so that the
         sample is isotropic: ``meta["eta0"]`` is its q/p (all six components).
+    dt, safety : the test's time step, s (default: the scene's, else ``safety`` × the
+        critical step); the returned sample runs at it.
+    prep_safety : the compaction's time step as a fraction of the critical step (default
+        0.5; at most ``dem.engine.simulation.STABLE_FRACTION``), never below the test's
+        ``dt``; None compacts at the test's dt. The compaction ends in static equilibrium,
+        so its step only decides how long it takes: measured over seeds 0–9 (N = 2000, the
+        peri-triax scene, docs/element_tests.md), 0.5 instead of the scene's 0.335 gives the
+        same e0 (0.5367 ± 0.0022 against 0.5366 ± 0.0034), Z0 and q/p ≤ 0.006 in 35 % fewer
+        steps.
     approach_inertia : the servo's rate cap while the gas is compressed towards p0 (see
         :func:`compact`; None: the whole compaction at ``inertia_prep``), up to the packing
         fraction ``approach_fraction``.
@@ -507,10 +520,20 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
         servo = ServoSettings(gain=0.05, max_rate=inertia_prep * math.sqrt(p0 / density) / dmean)
     sim = Simulation(parts, cell, law_prep, local_damping=local_damping, dt=dt, safety=safety,
                      servo=servo, threads=threads)
-    steps = compact(sim, p0, tol_stress=tol_stress, tol_unbalanced=tol_unbalanced,
-                    max_steps=max_steps, approach_inertia=approach_inertia,
-                    approach_fraction=approach_fraction, progress=progress,
-                    shear_free=shear_free)
+    dt_test = sim.dt
+    if prep_safety is not None:
+        if not (math.isfinite(prep_safety) and 0 < prep_safety <= STABLE_FRACTION):
+            raise ValueError(f"prep_safety (compaction time step / critical step) must be in "
+                             f"(0, {STABLE_FRACTION}], got {prep_safety!r}")
+        sim.dt = max(dt_test, prep_safety * sim.dt_critical)
+    dt_prep = sim.dt
+    try:
+        steps = compact(sim, p0, tol_stress=tol_stress, tol_unbalanced=tol_unbalanced,
+                        max_steps=max_steps, approach_inertia=approach_inertia,
+                        approach_fraction=approach_fraction, progress=progress,
+                        shear_free=shear_free)
+    finally:
+        sim.dt = dt_test
     sim.set_friction(mu)
     sim.mark_reference()
     co = sim.coordination()
@@ -518,7 +541,7 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
                 list(map(float, radius_range)), mixture=mixture, density=density, kn=kn, ks=ks,
                 mu=mu, mu_prep=mu_prep, normal_damping=normal_damping,
                 local_damping=local_damping, dt=sim.dt, dt_critical=sim.dt_critical,
-                safety=safety, seed=seed, method=method, packing_fraction=packing_fraction,
+                safety=safety, dt_prep=dt_prep, prep_safety=prep_safety, seed=seed, method=method, packing_fraction=packing_fraction,
                 tol_stress=tol_stress, tol_unbalanced=tol_unbalanced,
                 approach_inertia=approach_inertia, approach_fraction=approach_fraction,
                 shear_free=shear_free, servo_prep=dict(gain=servo.gain, max_rate=servo.max_rate,

@@ -98,6 +98,7 @@ def test_mixture_bad_input(kw, word):
 @pytest.mark.parametrize("kw, word", [
     (dict(p0=-1.0), "p0"), (dict(mu_prep=-0.1), "mu_prep"), (dict(mu=float("nan")), "mu"),
     (dict(dim=4), "dim"), (dict(method="pluviation"), "method"),
+    (dict(prep_safety=0.9), "prep_safety"), (dict(prep_safety=0.0), "prep_safety"),
 ])
 def test_prepare_bad_input(kw, word):
     with pytest.raises(ValueError, match=word):
@@ -178,3 +179,32 @@ def test_approach_fraction_refuses_bad_dim_and_friction():
         approach_fraction_for(3, float("nan"))
     with pytest.raises(ValueError, match="mu"):
         approach_fraction_for(3, -0.1)
+
+
+def test_compaction_runs_at_its_own_time_step_and_hands_back_the_tests(sample3d):
+    # the peri-triax scene's dt (1.5076e-6 s, ~0.33 dt_crit) is the test's; the compaction
+    # ran at PREP_SAFETY x dt_crit, and the sample is handed back at rest at the test's dt
+    from dem.lab.samples import PERI_TRIAX, PREP_SAFETY
+    from dem.engine.layout import A_STEP
+    sim, m = sample3d.sim, sample3d.meta
+    assert sim.dt == m["dt"] == PERI_TRIAX["dt"]
+    assert m["dt_prep"] == pytest.approx(PREP_SAFETY * sim.dt_critical)
+    assert m["dt_prep"] > 1.4 * sim.dt
+    s = sample3d.copy().sim
+    t0, s0 = s.time, s.step
+    s.control_isotropic(100e3)
+    s.run(300)
+    assert s.time - t0 == pytest.approx(300 * PERI_TRIAX["dt"], rel=1e-9)
+    assert s.step - s0 == 300 and int(s.state.acc[A_STEP]) == s.step
+    # still in equilibrium at the smaller step: nothing was kicked by the switch
+    assert np.max(np.abs(np.diag(s.stress) / 100e3 - 1)) < 0.005
+    assert s.unbalanced_force < 0.01
+
+
+def test_compaction_time_step_none_is_the_tests():
+    s = prepare(40, dim=3, seed=1, prep_safety=None)
+    assert s.meta["dt_prep"] == s.meta["dt"] == s.sim.dt
+    # a test dt above prep_safety x dt_crit is kept for the compaction too
+    fast = prepare(40, dim=3, seed=1, dt=None, safety=0.6, prep_safety=0.3,
+                   radius_range=(0.7e-3, 1.3e-3))
+    assert fast.meta["dt_prep"] == fast.sim.dt == pytest.approx(0.6 * fast.sim.dt_critical)
