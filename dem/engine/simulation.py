@@ -682,10 +682,10 @@ class Simulation:
         one contact) and ``body_rattlers``, N_b = ``n_bodies`` (free spheres + clumps). For
         a packing of spheres only they equal Z, Zm, contacts and rattlers."""
         from ..micro.forces import contact_counts, mechanical_coordination_number
-        net = self.contacts()
-        deg = contact_counts(net.i, net.j, self.n)
-        c = net.n_contacts
-        zm = mechanical_coordination_number(net.i, net.j, self.n, method="thornton")
+        ci, cj = self.contact_pairs()
+        deg = contact_counts(ci, cj, self.n)
+        c = len(ci)
+        zm = mechanical_coordination_number(ci, cj, self.n, method="thornton")
         out = {"Z": 2 * c / self.n,
                "Zm": zm if math.isfinite(zm) else 0.0,   # a gas: no load-bearing particles
                "contacts": c, "rattlers": int(np.sum(deg <= 1)),
@@ -697,7 +697,7 @@ class Simulation:
         # body index of each engine row (grp is the body's first row: non-decreasing)
         _, body = np.unique(self.state.grp, return_inverse=True)
         nb = self.n_bodies
-        bi, bj = body[net.i], body[net.j]
+        bi, bj = body[ci], body[cj]
         key = np.unique(np.minimum(bi, bj) * nb + np.maximum(bi, bj))
         bi, bj = key // nb, key % nb
         zb = mechanical_coordination_number(bi, bj, nb, method="thornton")
@@ -727,6 +727,21 @@ class Simulation:
                       + e["friction"] + e["viscous"] + e["local_damping"] - e["boundary_work"])
         return e
 
+    def _touching(self):
+        a = self.state
+        npairs = int(a.acc[K.A_NPAIRS])
+        # the kernel zeroes the force of a separated pair
+        return np.any(a.o[:3, :npairs] != 0, axis=0)
+
+    def contact_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(i, j) of the force-carrying contacts of the last step — the pairs ``contacts``
+        lists, without forming their geometry and forces (what the coordination numbers
+        need, at every record of a test)."""
+        pij = self.state.pij
+        t = self._touching()
+        n = len(t)
+        return pij[:n, 0][t].astype(np.int64), pij[:n, 1][t].astype(np.int64)
+
     def contacts(self) -> ContactNetwork:
         """Snapshot of the force-carrying contacts (overlapping pairs) of the last step."""
         from ..micro.network import ContactNetwork
@@ -742,7 +757,7 @@ class Simulation:
         kv = np.stack([k // 9 - 1, (k // 3) % 3 - 1, k % 3 - 1], axis=1)
         l = pdat[pij[:, 1], 0:3] - pdat[pij[:, 0], 0:3] + kv @ h.T
         d = np.linalg.norm(l, axis=1)
-        touching = np.any(out[:, :3] != 0, axis=1)  # the kernel zeroes separated pairs
+        touching = self._touching()
         l = l[touching]
         nrm = l / d[touching, None]
         f = out[touching, :3]

@@ -133,7 +133,7 @@ def row_from_sim(sim, *, time0: float, segment: int, axis: int, targets=None) ->
     s = sim.stress
     e = strain_tensor(sim)
     p, q, qs, eta, ev, eq = scalars(s, e, sim.dim, axis)
-    net = sim.contacts()
+    ci, cj = sim.contact_pairs()
     n_slip = _sliding(sim)
     en = sim.energy()
     err = np.nan
@@ -150,7 +150,8 @@ def row_from_sim(sim, *, time0: float, segment: int, axis: int, targets=None) ->
     row = dict(step=sim.step, time=sim.time - time0, segment=segment, p=p, q=q, q_signed=qs,
                eta=eta, eta_signed=qs / p if p != 0 else np.nan,
                ev=ev, eq=eq, e=sim.void_ratio, n_por=sim.porosity,
-               Z=coordination_number(net), Zm=mechanical_coordination_number(net, method="thornton"),
+               Z=coordination_number(ci, cj, sim.n),
+               Zm=mechanical_coordination_number(ci, cj, sim.n, method="thornton"),
                Zs=2.0 * n_slip / sim.n, n_sliding=n_slip,
                unbalanced=sim.unbalanced_force, servo_error=err)
     for k in ENERGY_KEYS:
