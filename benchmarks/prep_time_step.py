@@ -26,16 +26,7 @@ import sys
 import time
 from pathlib import Path
 
-
-def _parse_seeds(text):
-    out = []
-    for part in text.split(","):
-        if "-" in part:
-            lo, hi = part.split("-")
-            out += list(range(int(lo), int(hi) + 1))
-        else:
-            out.append(int(part))
-    return out
+from triaxial_standard import parse_seeds   # this folder is on sys.path when run as a script
 
 
 def _values(text):
@@ -64,7 +55,7 @@ def main(argv=None):
     ap.add_argument("--out", default="benchmarks/out/prep_time_step")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    seeds, values = _parse_seeds(a.seeds), _values(a.values)
+    seeds, values = parse_seeds(a.seeds), _values(a.values)
     if not 0 <= a.shear <= 0.5:
         raise SystemExit(f"--shear {a.shear} is outside [0, 0.5] (axial strain)")
 

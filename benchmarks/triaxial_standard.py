@@ -58,7 +58,7 @@ def main(argv=None):
     from constitutive.paths import triaxial_compression
     compile_s = time.perf_counter() - t0
 
-    seeds = [a.seed] if a.seeds is None else _parse_seeds(a.seeds)
+    seeds = [a.seed] if a.seeds is None else parse_seeds(a.seeds)
     rows = [_one(a, seed, prepare, run, triaxial_compression, compile_s) for seed in seeds]
     if len(rows) == 1:
         out = rows[0]
@@ -77,7 +77,8 @@ def main(argv=None):
     return 0
 
 
-def _parse_seeds(text):
+def parse_seeds(text):
+    """Seeds from "0-4", "0,3,7" or a mix ("0-2,5"); also used by prep_time_step.py."""
     out = []
     for part in text.split(","):
         if "-" in part:
