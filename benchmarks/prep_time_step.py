@@ -9,7 +9,7 @@ also shears seeds 0..``--shear-seeds``−1 in drained triaxial compression to ax
 and records the peak stress ratio (the measure a preparation change would move first).
 
     python benchmarks/prep_time_step.py [--seeds 0-9] [--values test,0.5,0.6] [--n 2000]
-        [--shear 0.1] [--shear-seeds 5] [--out DIR] [--json]
+        [--mu-prep 0] [--shear 0.1] [--shear-seeds 5] [--out DIR] [--json]
 
 Rows are appended to ``DIR/rows.jsonl`` as they finish (default
 ``benchmarks/out/prep_time_step``); a rerun skips what is there (delete the file to start
@@ -49,6 +49,8 @@ def main(argv=None):
     ap.add_argument("--values", default="test,0.5,0.6",
                     help="compaction dt / dt_crit, comma list; 'test' = the scene's dt")
     ap.add_argument("--n", type=int, default=2000)
+    ap.add_argument("--mu-prep", type=float, default=0.0,
+                    help="friction during compaction (0: the densest samples)")
     ap.add_argument("--shear", type=float, default=0.0,
                     help="axial strain of a drained triaxial test on each sample (0: none)")
     ap.add_argument("--shear-seeds", type=int, default=5)
@@ -56,6 +58,8 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     seeds, values = parse_seeds(a.seeds), _values(a.values)
+    if not 0 <= a.mu_prep <= 2:
+        raise SystemExit(f"--mu-prep {a.mu_prep} is outside [0, 2]")
     if not 0 <= a.shear <= 0.5:
         raise SystemExit(f"--shear {a.shear} is outside [0, 0.5] (axial strain)")
 
@@ -71,19 +75,19 @@ def main(argv=None):
     if rows_file.exists():
         for line in rows_file.read_text().splitlines():
             r = json.loads(line)
-            done[(r["n"], r["prep_safety"], r["seed"])] = r
+            done[(r["n"], r.get("mu_prep", 0.0), r["prep_safety"], r["seed"])] = r
     prepare(50, seed=0, threads=1)          # JIT compile or cache load, not timed
     for seed in seeds:
         for v in values:
-            key = (a.n, v, seed)
+            key = (a.n, a.mu_prep, v, seed)
             want_shear = a.shear > 0 and seed < a.shear_seeds
             if key in done and (not want_shear or done[key].get("shear") == a.shear):
                 continue
             c = time.process_time()
-            smp = prepare(a.n, seed=seed, threads=1, prep_safety=v)
+            smp = prepare(a.n, seed=seed, threads=1, prep_safety=v, mu_prep=a.mu_prep)
             cpu = time.process_time() - c
             m = smp.meta
-            r = dict(n=a.n, prep_safety=v, seed=seed, dt_prep_over_crit=m["dt_prep"] / m["dt_critical"],
+            r = dict(n=a.n, mu_prep=a.mu_prep, prep_safety=v, seed=seed, dt_prep_over_crit=m["dt_prep"] / m["dt_critical"],
                      steps=m["compaction_steps"], cpu_s=round(cpu, 2), e0=m["e0"], Z0=m["Z0"],
                      eta0=m["eta0"])
             if want_shear:
@@ -98,7 +102,7 @@ def main(argv=None):
 
     summary = {}
     for v in values:
-        rs = [done[(a.n, v, s)] for s in seeds if (a.n, v, s) in done]
+        rs = [done[(a.n, a.mu_prep, v, s)] for s in seeds if (a.n, a.mu_prep, v, s) in done]
         name = "test" if v is None else str(v)
 
         def ms(k, rs=rs):
@@ -110,9 +114,10 @@ def main(argv=None):
                              seeds=len(rs), steps=ms("steps"), cpu_s=ms("cpu_s"), e0=ms("e0"),
                              Z0=ms("Z0"), eta0=ms("eta0"),
                              peak_stress_ratio=ms("peak_stress_ratio"))
-    _plot(summary, out / "prep_time_step.png", a.n)
-    line = dict(n=a.n, seeds=seeds, shear=a.shear, values=summary,
-                chart=str(out / "prep_time_step.png"))
+    chart = out / ("prep_time_step.png" if a.mu_prep == 0 else f"prep_time_step_mu{a.mu_prep:g}.png")
+    _plot(summary, chart, a.n, a.mu_prep)
+    line = dict(n=a.n, mu_prep=a.mu_prep, seeds=seeds, shear=a.shear, values=summary,
+                chart=str(chart))
     if a.json:
         print(json.dumps(line))
     else:
@@ -126,7 +131,7 @@ def main(argv=None):
     return 0
 
 
-def _plot(summary, path, n):
+def _plot(summary, path, n, mu_prep):
     import matplotlib
     matplotlib.use("Agg")   # a benchmark writes files; no display needed
     import matplotlib.pyplot as plt
@@ -144,7 +149,8 @@ def _plot(summary, path, n):
         a.axvline(0.7, color="0.6", ls="--", lw=1)
         a.text(0.69, a.get_ylim()[1], "stability limit 0.7", ha="right", va="top",
                fontsize=8, color="0.4")
-    fig.suptitle(f"peri-triax, N = {n}: the compaction's time step (mean ± sd over seeds)")
+    fig.suptitle(f"peri-triax, N = {n}, μ_prep = {mu_prep:g}: the compaction's time step "
+                 "(mean ± sd over seeds)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -48,7 +48,8 @@ __all__ = ["uniform_radii", "mixture_radii", "generate", "make_law", "compact", 
 #: the "peri-triax" scene of the engine issue (3D, mm spheres)
 PERI_TRIAX = dict(dim=3, radius_range=(0.7e-3, 1.3e-3), density=2650.0, kn=1e5, ks=0.75e5,
                   mu=0.5, mu_prep=0.0, local_damping=0.2, dt=1.5076e-6, p0=100e3)
-#: compaction time step / critical step (``prepare``'s prep_safety)
+#: compaction time step / critical step of a frictionless compaction (``prepare``'s
+#: prep_safety="auto")
 PREP_SAFETY = 0.5
 #: 2D biaxial defaults after seed 001 (0.26–0.66 mm diameters, kn = ks = 1e9 N/m per m)
 BIAXIAL_2D = dict(dim=2, radius_range=(0.13e-3, 0.33e-3), density=2650.0, kn=1e9, ks=1e9,
@@ -448,7 +449,7 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
             ks: float | None = None, mu: float = 0.5, mu_prep: float = 0.0,
             normal_damping: float = 0.0, local_damping: float | None = None,
             dt: float | None = None, safety: float = 0.25,
-            prep_safety: float | None = PREP_SAFETY, seed: int = 0,
+            prep_safety: float | str | None = "auto", seed: int = 0,
             method: str = "rsa", packing_fraction: float | None = None,
             tol_stress: float = 0.005, tol_unbalanced: float = 0.01,
             max_steps: int = 2_000_000, servo: ServoSettings | None = None,
@@ -474,13 +475,15 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
         sample is isotropic: ``meta["eta0"]`` is its q/p (all six components).
     dt, safety : the test's time step, s (default: the scene's, else ``safety`` × the
         critical step); the returned sample runs at it.
-    prep_safety : the compaction's time step as a fraction of the critical step (default
-        0.5; at most ``dem.engine.simulation.STABLE_FRACTION``), never below the test's
-        ``dt``; None compacts at the test's dt. The compaction ends in static equilibrium,
-        so its step only decides how long it takes: measured over seeds 0–9 (N = 2000, the
-        peri-triax scene, docs/element_tests.md), 0.5 instead of the scene's 0.335 gives the
-        same e0 (0.5367 ± 0.0022 against 0.5366 ± 0.0034), Z0 and q/p ≤ 0.006 in 35 % fewer
-        steps.
+    prep_safety : the compaction's time step as a fraction of the critical step (at most
+        ``dem.engine.simulation.STABLE_FRACTION``), never below the test's ``dt``; None
+        compacts at the test's dt; "auto" (default): ``PREP_SAFETY`` = 0.5 when μ_prep = 0,
+        else the test's dt. A frictionless compaction ends in the same static equilibrium
+        whatever its step: over seeds 0–9 (N = 2000, the peri-triax scene,
+        docs/element_tests.md) 0.5 instead of the scene's 0.335 gives the same e0 (0.5361 ±
+        0.0033 against 0.5365 ± 0.0041), Z0, q/p and peak strength in 35 % fewer steps. A
+        frictional one does not: with μ_prep = 1 the larger step gave e0 0.005 denser on
+        each of seeds 0–3 (μ_prep = 0.3: no shift), so it keeps the test's step unless asked.
     approach_inertia : the servo's rate cap while the gas is compressed towards p0 (see
         :func:`compact`; None: the whole compaction at ``inertia_prep``), up to the packing
         fraction ``approach_fraction``.
@@ -521,6 +524,11 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
     sim = Simulation(parts, cell, law_prep, local_damping=local_damping, dt=dt, safety=safety,
                      servo=servo, threads=threads)
     dt_test = sim.dt
+    if isinstance(prep_safety, str):
+        if prep_safety != "auto":
+            raise ValueError(f"prep_safety must be a fraction of the critical step in (0, "
+                             f"{STABLE_FRACTION}], None or 'auto', got {prep_safety!r}")
+        prep_safety = PREP_SAFETY if mu_prep == 0 else None
     if prep_safety is not None:
         if not (math.isfinite(prep_safety) and 0 < prep_safety <= STABLE_FRACTION):
             raise ValueError(f"prep_safety (compaction time step / critical step) must be in "

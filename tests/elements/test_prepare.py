@@ -99,6 +99,7 @@ def test_mixture_bad_input(kw, word):
     (dict(p0=-1.0), "p0"), (dict(mu_prep=-0.1), "mu_prep"), (dict(mu=float("nan")), "mu"),
     (dict(dim=4), "dim"), (dict(method="pluviation"), "method"),
     (dict(prep_safety=0.9), "prep_safety"), (dict(prep_safety=0.0), "prep_safety"),
+    (dict(prep_safety="fast"), "prep_safety"),
 ])
 def test_prepare_bad_input(kw, word):
     with pytest.raises(ValueError, match=word):
@@ -204,6 +205,10 @@ def test_compaction_runs_at_its_own_time_step_and_hands_back_the_tests(sample3d)
 def test_compaction_time_step_none_is_the_tests():
     s = prepare(40, dim=3, seed=1, prep_safety=None)
     assert s.meta["dt_prep"] == s.meta["dt"] == s.sim.dt
+    # "auto" raises the step of frictionless compactions only (a frictional one came out
+    # denser at the larger step)
+    f = prepare(40, dim=3, seed=1, mu_prep=0.5)
+    assert f.meta["dt_prep"] == f.meta["dt"] and f.meta["prep_safety"] is None
     # a test dt above prep_safety x dt_crit is kept for the compaction too
     fast = prepare(40, dim=3, seed=1, dt=None, safety=0.6, prep_safety=0.3,
                    radius_range=(0.7e-3, 1.3e-3))
