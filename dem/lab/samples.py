@@ -504,6 +504,7 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
         raise ValueError(f"mu (test friction coefficient) must be finite and >= 0, got {mu!r}")
     if not (math.isfinite(p0) and p0 > 0):
         raise ValueError(f"p0 must be a finite pressure > 0 Pa, got {p0!r}")
+    prep_safety = _prep_safety(prep_safety, mu_prep)
     if mixture is not None:
         if radii is not None or radius_range is not None:
             raise ValueError("give only one of radius_range, radii, mixture")
@@ -524,15 +525,7 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
     sim = Simulation(parts, cell, law_prep, local_damping=local_damping, dt=dt, safety=safety,
                      servo=servo, threads=threads)
     dt_test = sim.dt
-    if isinstance(prep_safety, str):
-        if prep_safety != "auto":
-            raise ValueError(f"prep_safety must be a fraction of the critical step in (0, "
-                             f"{STABLE_FRACTION}], None or 'auto', got {prep_safety!r}")
-        prep_safety = PREP_SAFETY if mu_prep == 0 else None
     if prep_safety is not None:
-        if not (math.isfinite(prep_safety) and 0 < prep_safety <= STABLE_FRACTION):
-            raise ValueError(f"prep_safety (compaction time step / critical step) must be in "
-                             f"(0, {STABLE_FRACTION}], got {prep_safety!r}")
         sim.dt = max(dt_test, prep_safety * sim.dt_critical)
     dt_prep = sim.dt
     try:
@@ -560,6 +553,20 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
                 eta0=measure("eta", sim.stress, np.zeros((3, 3)), dim=dim),
                 mean_diameter=float(2 * sim.radius.mean()), threading=sim.threading())
     return Sample(sim, meta)
+
+
+def _prep_safety(prep_safety, mu_prep):
+    """``prepare``'s prep_safety resolved ("auto": PREP_SAFETY when frictionless) and checked."""
+    if isinstance(prep_safety, str):
+        if prep_safety != "auto":
+            raise ValueError(f"prep_safety must be a fraction of the critical step in (0, "
+                             f"{STABLE_FRACTION}], None or 'auto', got {prep_safety!r}")
+        return PREP_SAFETY if mu_prep == 0 else None
+    if prep_safety is not None and not (math.isfinite(prep_safety)
+                                        and 0 < prep_safety <= STABLE_FRACTION):
+        raise ValueError(f"prep_safety (compaction time step / critical step) must be in "
+                         f"(0, {STABLE_FRACTION}], got {prep_safety!r}")
+    return prep_safety
 
 
 def densification_index(e: float, e_up: float, e_low: float) -> float:
