@@ -26,6 +26,7 @@ import sys
 import time
 from pathlib import Path
 
+from dem.engine.simulation import STABLE_FRACTION
 from triaxial_standard import parse_seeds   # this folder is on sys.path when run as a script
 
 
@@ -37,8 +38,9 @@ def _values(text):
             out.append(None)
         else:
             x = float(v)
-            if not 0 < x <= 0.7:
-                raise SystemExit(f"--values: {v} is outside (0, 0.7] (dt / dt_crit) or 'test'")
+            if not 0 < x <= STABLE_FRACTION:
+                raise SystemExit(f"--values: {v} is outside (0, {STABLE_FRACTION}] (dt / dt_crit) "
+                                 "or 'test'")
             out.append(x)
     return out
 
@@ -146,8 +148,9 @@ def _plot(summary, path, n, mu_prep):
     ax[1].set_xlabel("compaction dt / dt_crit")
     ax[1].set_ylabel("void ratio e0 after compaction")
     for a in ax:
-        a.axvline(0.7, color="0.6", ls="--", lw=1)
-        a.text(0.69, a.get_ylim()[1], "stability limit 0.7", ha="right", va="top",
+        a.axvline(STABLE_FRACTION, color="0.6", ls="--", lw=1)
+        a.text(STABLE_FRACTION - 0.01, a.get_ylim()[1], f"stability limit {STABLE_FRACTION}",
+               ha="right", va="top",
                fontsize=8, color="0.4")
     fig.suptitle(f"peri-triax, N = {n}, μ_prep = {mu_prep:g}: the compaction's time step "
                  "(mean ± sd over seeds)")
