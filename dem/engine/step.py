@@ -283,7 +283,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
         # ---- reduce forces per particle and integrate -------------------------------
         for c in prange(nchunk_part):
             i0 = c * PART_CHUNK
-            i1 = min(n, i0 + PART_CHUNK)
+            i1 = min(nfree, i0 + PART_CHUNK)
             ket = 0.0
             ker = 0.0
             dd = 0.0

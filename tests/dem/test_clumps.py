@@ -413,3 +413,36 @@ def test_one_member_clump_in_the_body_loops_moves_as_a_sphere(monkeypatch):
     assert np.abs(a.positions - b.positions).max() < 1e-9 * 0.85e-3
     assert np.abs(a.angular_velocities - b.angular_velocities).max() < 1e-9 * 50
     assert np.abs(a.velocities - b.velocities).max() < 1e-9 * np.abs(b.velocities).max()
+
+
+def test_mixed_scene_audits_free_spheres_and_bodies_once():
+    # free spheres (the one-member bodies) and dimers in one cell: the kinetic energy is
+    # that of the free spheres plus that of the bodies. The members are not free
+    # particles: the free-particle loop once ran over every row of its last chunk, members
+    # included (each carrying its body's mass), and reported 5 % more than this energy here
+    # (2.5x in a denser mixed gas), and counted their forces in the unbalanced force.
+    spacing = 5e-3
+    g = np.arange(4) * spacing + 0.5 * spacing
+    sites = np.array([[x, y, z] for x in g for y in g for z in g])
+    nd = 7                                    # 57 free spheres (not a multiple of a chunk)
+    sphere = ClumpShape.from_members([[0, 0, 0]], [1.0e-3])
+    dimer = spheroid_clump(1.6, 2, radius=0.6e-3)
+    shape = np.r_[np.zeros(len(sites) - nd, int), np.ones(nd, int)]
+    rng = np.random.default_rng(7)
+    cl = Clumps.create([sphere, dimer], shape, sites, np.tile([1.0, 0, 0, 0], (len(sites), 1)),
+                       2650.0, rng.normal(size=(len(sites), 3)) * 0.01,
+                       rng.normal(size=(len(sites), 3)) * 5.0)
+    sim = clump_simulation(cl, np.eye(3) * 4 * spacing, mu=0.3, local_damping=0.0)
+    assert sim.particles.n == len(sites) - nd and sim.clumps.n == nd
+    sim.run(5)
+    st = sim.state
+    assert st.acc[L.A_NC] == 0                # a dilute gas: no contact, no force
+    nfree = sim.particles.n
+    v, m = st.pdat[:nfree, L.PV:L.PV + 3], st.pdat[:nfree, L.PM]
+    w, inertia = st.pdat[:nfree, L.PW:L.PW + 3], st.pdat[:nfree, L.PI]
+    ke_t = 0.5 * np.sum(m * np.sum(v * v, axis=1)) + 0.5 * np.sum(
+        st.bdat[:, L.BM] * np.sum(st.bdat[:, L.BV:L.BV + 3] ** 2, axis=1))
+    ke_r = 0.5 * np.sum(inertia * np.sum(w * w, axis=1)) + 0.5 * np.sum(
+        st.bdat[:, L.BL:L.BL + 3] ** 2 / st.bdat[:, L.BI:L.BI + 3])
+    np.testing.assert_allclose(sim.energy()["kinetic_translational"], ke_t, rtol=1e-12)
+    np.testing.assert_allclose(sim.energy()["kinetic_rotational"], ke_r, rtol=1e-9)
