@@ -48,11 +48,15 @@ def main(argv=None):
     s = Simulation(p, c, ContactLaw(LinearNormal(kn=1e5), CoulombTangential(mu=0.5, ks=0.75e5)),
                    local_damping=0.2)
     s.control(stress={"11": 1e3, "22": 1e3, "33": 1e3})
-    s.run(10)
+    kinds = ["serial"]
     if (a.threads or numba.get_num_threads()) > 1:
         # the engine may choose its parallel kernel for 2000 spheres: compile that one too
-        s.kernel_choice = "parallel"
-        s.run(10)
+        kinds.append("parallel")
+    for mu in (0.5, 0.0):      # the shearing's law and the frictionless compaction's
+        s.set_friction(mu)
+        for kind in kinds:
+            s.kernel_choice = kind
+            s.run(10)
     from dem.lab.samples import prepare
     from dem.lab.runner import run
     from constitutive.paths import triaxial_compression

@@ -214,7 +214,7 @@ class ContactLaw:
         packing's typical 0.1 %).
         """
         lp = self.to_array()
-        kind, _ = law_kind(lp)
+        kind = law_kind(lp)[0]
         # the kernels' own spring laws, for two spheres of the largest radius
         kn, ks, _, _, _ = _stiffness(kind == 2, kind == 1, *_law_constants(lp), r_max, r_max,
                                      2.0 * r_max, overlap_fraction * r_max)
@@ -271,17 +271,22 @@ LAW_KINDS = ("linear", "linear_per_radius", "hertz_mindlin")
 _HERTZ = False
 _PER_RADIUS = False
 _DAMPED = False
+_FRICTION = True
 
 
-def law_kind(lp) -> tuple[int, bool]:
-    """(index into ``LAW_KINDS``, dashpots on) of a packed law (``ContactLaw.to_array()``)."""
+def law_kind(lp) -> tuple[int, bool, bool]:
+    """(index into ``LAW_KINDS``, dashpots on, frictional) of a packed law
+    (``ContactLaw.to_array()``). Frictional: μ > 0 or rolling resistance μ_r > 0; a law with
+    neither carries no tangential force or moment, and its loops skip them (see
+    ``_contact_forces``)."""
     if len(lp) != LAW_SIZE:
         raise ValueError(f"lp must be a packed ContactLaw of {LAW_SIZE} numbers, got {len(lp)}")
     if lp[LAW_HERTZ] > 0.0:
         kind = 2
     else:
         kind = 1 if (lp[LAW_KN_PER_R] != 0.0 or lp[LAW_KS_PER_R] != 0.0) else 0
-    return kind, bool(lp[LAW_ZETA_N] > 0.0 or lp[LAW_ZETA_T] > 0.0)
+    return (kind, bool(lp[LAW_ZETA_N] > 0.0 or lp[LAW_ZETA_T] > 0.0),
+            bool(lp[LAW_MU] > 0.0 or lp[LAW_MU_R] > 0.0))
 
 
 # ``reassoc`` lets LLVM vectorise the chunk sums (it may regroup them, and other sums of the
@@ -307,8 +312,13 @@ def _contact_forces(lp, dt, p0, p1, g, hs, o, out):
     force on j), then the stored elastic energy, the frictional and viscous dissipation of
     this step, the number of contacts, Σ elastic normal force, Σ kn l_a⁴/|l|² for a = x,
     y, z (the packing's axial contact stiffness times V) and the number of sliding contacts.
+
+    A frictionless law (``_FRICTION`` False: μ = 0 and no rolling resistance) has no
+    tangential force: its loop skips the spins, the tangential spring, its cap and dashpot
+    and the torques (a Coulomb cap of zero gives exactly this: every tangential trial force
+    slides to nothing) and keeps the shear history at zero.
     """
-    hertz, per_radius, damped = _HERTZ, _PER_RADIUS, _DAMPED
+    hertz, per_radius, damped, frictional = _HERTZ, _PER_RADIUS, _DAMPED, _FRICTION
     kn0, knr, ks0, ksr, inv_ks0, estar, gstar = _law_constants(lp)
     mu = lp[LAW_MU]
     zeta_n, zeta_t = lp[LAW_ZETA_N], lp[LAW_ZETA_T]
@@ -333,19 +343,26 @@ def _contact_forces(lp, dt, p0, p1, g, hs, o, out):
         delta = max(rsum - d, 0.0)
         ai = ri - 0.5 * delta
         aj = rj - 0.5 * delta
-        wix = g[6, q]
-        wiy = g[7, q]
-        wiz = g[8, q]
-        wjx = g[9, q]
-        wjy = g[10, q]
-        wjz = g[11, q]
-        # relative velocity of j with respect to i at the contact point
-        sx = ai * wix + aj * wjx
-        sy = ai * wiy + aj * wjy
-        sz = ai * wiz + aj * wjz
-        vx = g[3, q] - (sy * nz - sz * ny)
-        vy = g[4, q] - (sz * nx - sx * nz)
-        vz = g[5, q] - (sx * ny - sy * nx)
+        wix = wiy = wiz = wjx = wjy = wjz = 0.0
+        if frictional:
+            wix = g[6, q]
+            wiy = g[7, q]
+            wiz = g[8, q]
+            wjx = g[9, q]
+            wjy = g[10, q]
+            wjz = g[11, q]
+            # relative velocity of j with respect to i at the contact point
+            sx = ai * wix + aj * wjx
+            sy = ai * wiy + aj * wjy
+            sz = ai * wiz + aj * wjz
+            vx = g[3, q] - (sy * nz - sz * ny)
+            vy = g[4, q] - (sz * nx - sx * nz)
+            vz = g[5, q] - (sx * ny - sy * nx)
+        else:
+            # the spins add nothing along the normal
+            vx = g[3, q]
+            vy = g[4, q]
+            vz = g[5, q]
         vn = vx * nx + vy * ny + vz * nz
         vtx = vx - vn * nx
         vty = vy - vn * ny
@@ -357,74 +374,94 @@ def _contact_forces(lp, dt, p0, p1, g, hs, o, out):
         if damped:
             mstar = g[G_MSTAR, q]
             cn = 2.0 * zeta_n * math.sqrt(mstar * kn)
-            ct0 = 2.0 * zeta_t * math.sqrt(mstar * ks)
+            if frictional:
+                ct0 = 2.0 * zeta_t * math.sqrt(mstar * ks)
 
-        # carry the stored shear force into the current tangent plane keeping its
-        # magnitude, spin it with the pair about the normal, then add the increment
-        fsx = hs[0, p]
-        fsy = hs[1, p]
-        fsz = hs[2, p]
-        old2 = fsx * fsx + fsy * fsy + fsz * fsz
-        fdn = fsx * nx + fsy * ny + fsz * nz
-        fsx -= fdn * nx
-        fsy -= fdn * ny
-        fsz -= fdn * nz
-        new2 = fsx * fsx + fsy * fsy + fsz * fsz
-        sc = math.sqrt(old2 / max(new2, 1e-300))
-        tw = 0.5 * dt * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
-        cx = ny * fsz - nz * fsy
-        cy = nz * fsx - nx * fsz
-        cz = nx * fsy - ny * fsx
-        f0x = sc * (fsx + tw * cx)
-        f0y = sc * (fsy + tw * cy)
-        f0z = sc * (fsz + tw * cz)
-        tx = f0x - ks * vtx * dt
-        ty = f0y - ks * vty * dt
-        tz = f0z - ks * vtz * dt
-        # Coulomb cap on the elastic normal force; a sliding contact has no shear dashpot
-        fmax = mu * fne
-        fs2 = tx * tx + ty * ty + tz * tz
-        slide = fs2 > fmax * fmax
-        cap = fmax / math.sqrt(fs2) if slide else 1.0
-        fsx = tx * cap * c
-        fsy = ty * cap * c
-        fsz = tz * cap * c
-        # slip dissipation, exact for the incremental spring over the step:
-        # (trial − final)·(old + final) / (2 ks)
-        dfric = ((tx - fsx) * (f0x + fsx) + (ty - fsy) * (f0y + fsy)
-                 + (tz - fsz) * (f0z + fsz)) * 0.5 * inv_ks
-        e_t = 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) * inv_ks
-        hs[0, p] = fsx
-        hs[1, p] = fsy
-        hs[2, p] = fsz
+        if frictional:
+            # carry the stored shear force into the current tangent plane keeping its
+            # magnitude, spin it with the pair about the normal, then add the increment
+            fsx = hs[0, p]
+            fsy = hs[1, p]
+            fsz = hs[2, p]
+            old2 = fsx * fsx + fsy * fsy + fsz * fsz
+            fdn = fsx * nx + fsy * ny + fsz * nz
+            fsx -= fdn * nx
+            fsy -= fdn * ny
+            fsz -= fdn * nz
+            new2 = fsx * fsx + fsy * fsy + fsz * fsz
+            sc = math.sqrt(old2 / max(new2, 1e-300))
+            tw = 0.5 * dt * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
+            cx = ny * fsz - nz * fsy
+            cy = nz * fsx - nx * fsz
+            cz = nx * fsy - ny * fsx
+            f0x = sc * (fsx + tw * cx)
+            f0y = sc * (fsy + tw * cy)
+            f0z = sc * (fsz + tw * cz)
+            tx = f0x - ks * vtx * dt
+            ty = f0y - ks * vty * dt
+            tz = f0z - ks * vtz * dt
+            # Coulomb cap on the elastic normal force; a sliding contact has no shear dashpot
+            fmax = mu * fne
+            fs2 = tx * tx + ty * ty + tz * tz
+            slide = fs2 > fmax * fmax
+            cap = fmax / math.sqrt(fs2) if slide else 1.0
+            fsx = tx * cap * c
+            fsy = ty * cap * c
+            fsz = tz * cap * c
+            # slip dissipation, exact for the incremental spring over the step:
+            # (trial − final)·(old + final) / (2 ks)
+            dfric = ((tx - fsx) * (f0x + fsx) + (ty - fsy) * (f0y + fsy)
+                     + (tz - fsz) * (f0z + fsz)) * 0.5 * inv_ks
+            e_t = 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) * inv_ks
+            hs[0, p] = fsx
+            hs[1, p] = fsy
+            hs[2, p] = fsz
+        else:
+            fsx = fsy = fsz = 0.0
+            slide = True
+            dfric = e_t = 0.0
+            hs[0, p] = 0.0
+            hs[1, p] = 0.0
+            hs[2, p] = 0.0
         fn = fne * c
         ftx = fsx
         fty = fsy
         ftz = fsz
         dvisc = 0.0
         if damped:
-            ct = 0.0 if slide else ct0
             # viscous force on j; its dissipation over the step is the trapezoidal rule with
             # the previous step's viscous force, consistent with the leapfrog energy
-            fvx = (-cn * vn * nx - ct * vtx) * c
-            fvy = (-cn * vn * ny - ct * vty) * c
-            fvz = (-cn * vn * nz - ct * vtz) * c
+            ct = 0.0 if slide else ct0
+            fvx = -cn * vn * nx * c
+            fvy = -cn * vn * ny * c
+            fvz = -cn * vn * nz * c
+            if frictional:
+                fvx = (-cn * vn * nx - ct * vtx) * c
+                fvy = (-cn * vn * ny - ct * vty) * c
+                fvz = (-cn * vn * nz - ct * vtz) * c
             dvisc = -0.5 * dt * ((hs[6, p] + fvx) * vx + (hs[7, p] + fvy) * vy
                                  + (hs[8, p] + fvz) * vz)
             hs[6, p] = fvx
             hs[7, p] = fvy
             hs[8, p] = fvz
             fn -= cn * vn * c
-            ftx -= ct * vtx * c
-            fty -= ct * vty * c
-            ftz -= ct * vtz * c
-        # torques of the tangential force: on i (a_i n) x (-F), on j (-a_j n) x F
-        qx = ny * ftz - nz * fty
-        qy = nz * ftx - nx * ftz
-        qz = nx * fty - ny * ftx
-        fx = fn * nx + ftx
-        fy = fn * ny + fty
-        fz = fn * nz + ftz
+            if frictional:
+                ftx -= ct * vtx * c
+                fty -= ct * vty * c
+                ftz -= ct * vtz * c
+        if frictional:
+            # torques of the tangential force: on i (a_i n) x (-F), on j (-a_j n) x F
+            qx = ny * ftz - nz * fty
+            qy = nz * ftx - nx * ftz
+            qz = nx * fty - ny * ftx
+            fx = fn * nx + ftx
+            fy = fn * ny + fty
+            fz = fn * nz + ftz
+        else:
+            qx = qy = qz = 0.0
+            fx = fn * nx
+            fy = fn * ny
+            fz = fn * nz
         o[0, p] = fx
         o[1, p] = fy
         o[2, p] = fz
@@ -559,11 +596,11 @@ def raise_vectoriser_budget():
         _budget_raised = True
 
 
-_force_loops = {}     # (kind, damped) -> contact_forces
+_force_loops = {}     # (kind, damped, frictional) -> contact_forces
 _rolling_loops = {}   # kind -> rolling_moments (the rolling loop has no dashpots)
 
 
-def pair_loops(kind: int, damped: bool):
+def pair_loops(kind: int, damped: bool, frictional: bool = True):
     """(contact_forces, rolling_moments) compiled for one kind of law (``law_kind``)."""
     from .threads import renamed
     raise_vectoriser_budget()  # before anything is compiled: a cached loop stays as it is
@@ -575,8 +612,9 @@ def pair_loops(kind: int, damped: bool):
     if kind not in _rolling_loops:
         _rolling_loops[kind] = jit(renamed(_rolling_moments,
                                            "rolling_moments_" + LAW_KINDS[kind], **consts))
-    key = (kind, bool(damped))
+    key = (kind, bool(damped), bool(frictional))
     if key not in _force_loops:
-        tag = LAW_KINDS[kind] + ("_damped" if damped else "")
-        _force_loops[key] = jit(renamed(_contact_forces, "contact_forces_" + tag, **consts))
+        tag = LAW_KINDS[kind] + ("_damped" if damped else "") + ("" if frictional else "_frictionless")
+        _force_loops[key] = jit(renamed(_contact_forces, "contact_forces_" + tag,
+                                        _FRICTION=bool(frictional), **consts))
     return _force_loops[key], _rolling_loops[kind]

@@ -29,7 +29,7 @@ from . import threads as _threads
 from .bodies import Particles
 from .clumps import Clumps, body_arrays, rotation_matrix, split_spherical
 from .cell import validate as _validate_cell, volume as _volume, log_strain, engineering_strain
-from .contact import ContactLaw
+from .contact import ContactLaw, law_kind
 from .layout import (LAW_ZETA_N, LAW_ZETA_T, G_ROWS, PCOLS, PR, PV, PM, PW, PI,
                      StepStatus)
 from .pairs import spatial_order
@@ -362,6 +362,11 @@ class Simulation:
         sp = a.spar
         stop_progress = self._set_until(until)
         lp = tuple(self.law.to_array())
+        # a frictionless law's loop keeps no shear force (contact._contact_forces): shear
+        # forces stored by a frictional run are first released by one step of the frictional
+        # loop, whose cap of zero removes them and books their energy as slip work
+        release = (not law_kind(lp)[2]
+                   and bool(np.any(a.hs[0:3, :int(a.acc[K.A_NPAIRS])])))
         if self._scratch_g is None:
             # per-thread chunk scratch, indexed by numba.get_thread_id() in the pair loop
             nt = numba.config.NUMBA_NUM_THREADS
@@ -394,13 +399,16 @@ class Simulation:
                 if retiming:
                     nstep = min(nstep, RETIME_SAMPLE)
                     self._since_retime = 0
-                kernel = self._kernel(kind, nthreads, lp)
+                if release:
+                    nstep = 1
+                kernel = self._kernel(kind, nthreads, lp, release)
                 tk = _time.perf_counter()
                 code = kernel(nstep, self.dim, self.dt, self.skin, self.local_damping, lp,
                               self._scratch_g, *a.arrays())
                 tk = _time.perf_counter() - tk
                 self.kernel_calls += 1
                 ran = int(a.acc[K.A_STEP]) - before
+                release = release and ran == 0
                 if ran >= MIN_TIMED_STEPS:
                     old = self._cost.get(kind)
                     c = tk / ran
@@ -464,11 +472,11 @@ class Simulation:
             self._retiming = True
         return best, (nthreads if best == "parallel" else 1)
 
-    def _kernel(self, kind: str, nthreads: int, lp):
+    def _kernel(self, kind: str, nthreads: int, lp, frictional: bool = False):
         if kind == "parallel" and numba.get_num_threads() != nthreads:
             numba.set_num_threads(nthreads)
         self._last_kernel = (kind, nthreads)
-        return _step.kernel(kind == "parallel", lp)
+        return _step.kernel(kind == "parallel", lp, frictional)
 
     def threading(self) -> dict:
         """How the last ``run`` stepped: kernel ("parallel"/"serial"), threads, Numba's

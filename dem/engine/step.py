@@ -59,6 +59,7 @@ def _no_thread():
 _thread_id = _no_thread
 contact_forces = rolling_moments = None   # the pair loops of one kind of law
 _DAMPED = False                            # that law has dashpots
+_FRICTION = True                           # that law has tangential forces or moments
 
 
 @njit(cache=True, error_model="numpy")
@@ -132,6 +133,7 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
     lmax = 2.0 * rmax + skin
     rolling = lp[LAW_MU_R] > 0.0
     damped = _DAMPED
+    frictional = _FRICTION
     nchunk_part = (nfree + PART_CHUNK - 1) // PART_CHUNK
     nchunk_body = (nb + BODY_CHUNK - 1) // BODY_CHUNK
     cbody = np.empty((nchunk_body, 8))
@@ -225,12 +227,13 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
                 g[3, q] = pdat[j, PV] - pdat[i, PV] + l00 * lx + l01 * ly + l02 * lz
                 g[4, q] = pdat[j, PV + 1] - pdat[i, PV + 1] + l10 * lx + l11 * ly + l12 * lz
                 g[5, q] = pdat[j, PV + 2] - pdat[i, PV + 2] + l20 * lx + l21 * ly + l22 * lz
-                g[6, q] = pdat[i, PW]
-                g[7, q] = pdat[i, PW + 1]
-                g[8, q] = pdat[i, PW + 2]
-                g[9, q] = pdat[j, PW]
-                g[10, q] = pdat[j, PW + 1]
-                g[11, q] = pdat[j, PW + 2]
+                if frictional:   # a frictionless loop does not read the spins
+                    g[6, q] = pdat[i, PW]
+                    g[7, q] = pdat[i, PW + 1]
+                    g[8, q] = pdat[i, PW + 2]
+                    g[9, q] = pdat[j, PW]
+                    g[10, q] = pdat[j, PW + 1]
+                    g[11, q] = pdat[j, PW + 2]
                 g[G_RI, q] = pdat[i, PR]
                 g[G_RJ, q] = pdat[j, PR]
                 if damped:
@@ -473,8 +476,10 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
 
 # One source, compiled per (serial | parallel, kind of law): the serial compilation avoids
 # waking threads for small systems or single-thread runs, and both give bit-identical results
-# (the chunking is the same); the law's kind and dashpot switch are compile-time constants so
-# that the force loop computes only what its law needs (``contact.pair_loops``). Each
+# (the chunking is the same); the law's kind, dashpot and friction switches are compile-time
+# constants so that the force loop computes only what its law needs (``contact.pair_loops``;
+# a frictionless compaction's step, without spins, tangential springs and torques, is
+# cheaper than the sheared test's). Each
 # compilation is made when first asked for, so a user of one law compiles one kernel (or
 # two, with threads), as before. The serial one must not call numba.get_thread_id: outside
 # a parallel compilation that call binds the address of the threading layer's function into
@@ -483,20 +488,25 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
 _kernels = {}
 
 
-def kernel(parallel: bool, lp):
-    """The step kernel (``_advance``) compiled for the packed law ``lp`` (its kind and
-    dashpot switch), parallel or serial."""
-    kind, damped = law_kind(lp)
-    key = (bool(parallel), kind, damped)
+def kernel(parallel: bool, lp, frictional: bool = False):
+    """The step kernel (``_advance``) compiled for the packed law ``lp`` (its kind, dashpot
+    and friction switches: ``contact.law_kind``), parallel or serial. ``frictional=True``
+    gives the frictional compilation even for a frictionless law (μ = 0 caps every shear
+    force to zero: the same forces, but stored shear histories are released and their
+    energy booked as slip work — ``Simulation.run`` needs it once after friction is
+    removed)."""
+    kind, damped, fr = law_kind(lp)
+    frictional = fr or bool(frictional)
+    key = (bool(parallel), kind, damped, frictional)
     if key not in _kernels:
-        forces, rolling = pair_loops(kind, damped)
+        forces, rolling = pair_loops(kind, damped, frictional)
         name = ("advance_" + ("parallel_" if parallel else "serial_") + LAW_KINDS[kind]
-                + ("_damped" if damped else ""))
+                + ("_damped" if damped else "") + ("" if frictional else "_frictionless"))
         if parallel:
             extra = dict(_thread_id=numba.get_thread_id, build_pairs=build_pairs_parallel)
         else:
             extra = dict(_thread_id=_no_thread)
         _kernels[key] = njit(parallel=bool(parallel), cache=True, error_model="numpy")(
             renamed(_advance, name, contact_forces=forces, rolling_moments=rolling,
-                    _DAMPED=damped, **extra))
+                    _DAMPED=damped, _FRICTION=frictional, **extra))
     return _kernels[key]

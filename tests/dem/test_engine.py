@@ -1,4 +1,5 @@
 """Engine-level checks: conservation, periodicity, energy audit, determinism, restarts."""
+import copy
 import math
 
 import numpy as np
@@ -365,7 +366,8 @@ def test_each_kind_of_law_gets_its_own_force_loop(law_name):
         fn = kn * delta
     fn += 2 * damping * math.sqrt(m_star * kn) * vn0  # the dashpot resists the approach
     lp = law.to_array()
-    kind, damped = law_kind(lp)
+    kind, damped, frictional = law_kind(lp)
+    assert frictional
     assert LAW_KINDS[kind] == {"linear": "linear", "per_radius": "linear_per_radius",
                                "hertz": "hertz_mindlin"}[law_name.replace("_damped", "")]
     assert damped == (damping > 0)
@@ -385,6 +387,59 @@ def test_each_kind_of_law_gets_its_own_force_loop(law_name):
     assert f[0] == pytest.approx(fn, rel=1e-9)
     assert abs(f[1]) + abs(f[2]) < 1e-12 * fn
     assert out[12] == 1.0           # one contact
+
+
+@pytest.mark.parametrize("law_name", ["linear_damped", "hertz"])
+def test_frictionless_loop_is_the_frictional_loop_at_zero_friction(law_name):
+    """A law with μ = 0 and no rolling resistance gets a force loop without spins,
+    tangential springs and torques. A Coulomb cap of zero gives the same thing, so the two
+    loops must agree on every output, pair by pair, for pairs with random overlaps, relative
+    velocities, spins and stale shear histories (to round-off: the loops' arithmetic is
+    grouped differently), and both must leave the shear history at zero. Fails if the
+    frictionless loop drops a normal or viscous term, or keeps a tangential one."""
+    from dem import HertzNormal, MindlinTangential
+    from dem.engine import step
+    from dem.engine.contact import law_kind, pair_loops
+    if law_name == "hertz":
+        law = ContactLaw(HertzNormal(youngs_modulus=70e9, poisson=0.25),
+                         MindlinTangential(mu=0.0))
+    else:
+        law = ContactLaw(LinearNormal(kn=2e5, damping=0.3), CoulombTangential(mu=0.0, ks=1.5e5))
+    lp = law.to_array()
+    kind, damped, frictional = law_kind(lp)
+    assert not frictional and damped == (law_name == "linear_damped")
+    assert step.kernel(False, tuple(lp)).py_func.__name__.endswith("_frictionless")
+    rng = np.random.default_rng(11)
+    npair, r = 200, 1e-3
+    g = np.zeros((L.G_ROWS, L.PAIR_CHUNK))
+    nrm = rng.normal(size=(3, npair))
+    nrm /= np.linalg.norm(nrm, axis=0)
+    g[0:3, :npair] = nrm * (2 * r * rng.uniform(0.97, 1.03, npair))   # about half touch
+    g[3:6, :npair] = rng.normal(size=(3, npair)) * 0.05
+    g[6:12, :npair] = rng.normal(size=(6, npair)) * 50.0
+    g[L.G_RI, :npair] = g[L.G_RJ, :npair] = r
+    g[L.G_MSTAR, :npair] = 5e-6
+    res = []
+    for fr in (True, False):
+        forces, _ = pair_loops(kind, damped, fr)
+        hs = np.zeros((L.HIST_ROWS, npair))
+        hs[0:3] = rng.normal(size=(3, npair)) * 1e-3 if fr else 0.0   # stale history: capped
+        o, out = np.zeros((L.O_ROWS, npair)), np.zeros(L.NACC)
+        forces(tuple(lp), 1e-7, 0, npair, g, hs, o, out)
+        res.append((o, hs, out))
+    (o1, h1, a1), (o0, h0, a0) = res
+    assert 50 < a0[12] < 150 and a0[12] == a1[12]          # the same contacts
+    scale = np.abs(o1[0:3]).max()
+    np.testing.assert_allclose(o0[0:3], o1[0:3], rtol=0, atol=1e-12 * scale)
+    assert np.all(o0[3:9] == 0) and np.abs(o1[3:9]).max() < 1e-12 * scale * r
+    assert np.all(h0[0:3] == 0) and np.all(h1[0:3] == 0)
+    np.testing.assert_allclose(h0[6:9], h1[6:9], rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(a0[:10], a1[:10], rtol=1e-12, atol=1e-15 * abs(a1[:9]).max())
+    assert h0[6:9].any() == (law_name == "linear_damped")
+    np.testing.assert_allclose(a0[11:17], a1[11:17], rtol=1e-12)
+    # the frictional loop books the stale shear forces it removes as slip work; without a
+    # history there is none (Simulation.run releases a stale one through that loop first)
+    assert a0[10] == 0 and a1[10] > 0 and a0[17] == a1[17] == 0
 
 
 def test_pair_loops_refuse_an_unknown_kind():
@@ -418,3 +473,34 @@ def test_no_contact_is_missed_between_list_builds():
         assert {(int(a), int(b)) for a, b in zip(i, j)} <= listed
         checked += len(i)
     assert checked > 500 and st.acc[L.A_NREB] > 10
+
+
+def test_removing_friction_releases_the_stored_shear_forces_once(packing3d, monkeypatch):
+    """After friction is removed the run takes its frictionless loop, which stores no shear
+    force; the shear forces a frictional run left are first released by one step of the
+    frictional loop. Against the frictional loop for every step (what the engine ran before
+    it had a frictionless one): the same dissipation, energies and positions to round-off."""
+    from dem.engine import step
+    base = Simulation.load_checkpoint(packing3d)
+    base.set_friction(0.5)
+    base.control(strain_rate={"33": 5.0}, stress={"11": 100e3, "22": 100e3})
+    base.run(400)
+    assert np.abs(base.state.hs[0:3]).max() > 0
+    runs = {}
+    for forced in (False, True):
+        sim = copy.deepcopy(base)
+        sim.set_friction(0.0)
+        if forced:
+            plain = step.kernel
+            monkeypatch.setattr(step, "kernel", lambda par, lp, fr=False: plain(par, lp, True))
+        sim.run(300)
+        monkeypatch.undo()
+        assert not sim.state.hs[0:3].any()
+        runs[forced] = sim
+    new, old = runs[False], runs[True]
+    e_new, e_old = new.energy(), old.energy()
+    assert e_new["friction"] > base.energy()["friction"]        # the release, booked
+    for k in ("friction", "elastic", "kinetic_translational", "boundary_work", "total"):
+        assert e_new[k] == pytest.approx(e_old[k], rel=1e-9, abs=1e-12 * abs(e_old["elastic"]))
+    np.testing.assert_allclose(new.state.pdat[:, :3], old.state.pdat[:, :3], rtol=0,
+                               atol=1e-12 * new.cell[0, 0])
