@@ -481,7 +481,8 @@ def _advance(nsteps, dim, dt, skin, damp, lp, gs,
 # a frictionless compaction's step, without spins, tangential springs and torques, is
 # cheaper than the sheared test's). Each
 # compilation is made when first asked for, so a user of one law compiles one kernel (or
-# two, with threads), as before. The serial one must not call numba.get_thread_id: outside
+# two, with threads), and a frictionless preparation adds its own (~25 s each, once: the
+# Numba cache keeps them). The serial one must not call numba.get_thread_id: outside
 # a parallel compilation that call binds the address of the threading layer's function into
 # the code, and a kernel loaded from the on-disk cache in another process then jumps to a
 # stale address and crashes (seen with every layer, Numba 0.68.1).
