@@ -420,7 +420,7 @@ def test_mixed_scene_audits_free_spheres_and_bodies_once():
     # that of the free spheres plus that of the bodies. The members are not free
     # particles: the free-particle loop once ran over every row of its last chunk, members
     # included (each carrying its body's mass), and reported 5 % more than this energy here
-    # (2.5x in a denser mixed gas), and counted their forces in the unbalanced force.
+    # (2.5x in a gas of 60 spheres and 8 dimers), and counted their forces in the unbalanced force.
     spacing = 5e-3
     g = np.arange(4) * spacing + 0.5 * spacing
     sites = np.array([[x, y, z] for x in g for y in g for z in g])
