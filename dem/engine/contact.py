@@ -614,7 +614,8 @@ def pair_loops(kind: int, damped: bool, frictional: bool = True):
                                            "rolling_moments_" + LAW_KINDS[kind], **consts))
     key = (kind, bool(damped), bool(frictional))
     if key not in _force_loops:
-        tag = LAW_KINDS[kind] + ("_damped" if damped else "") + ("" if frictional else "_frictionless")
+        tag = (LAW_KINDS[kind] + ("_damped" if damped else "")
+               + ("" if frictional else "_frictionless"))
         _force_loops[key] = jit(renamed(_contact_forces, "contact_forces_" + tag,
                                         _FRICTION=bool(frictional), **consts))
     return _force_loops[key], _rolling_loops[kind]
