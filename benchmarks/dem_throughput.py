@@ -21,7 +21,9 @@ spheres of radii 0.85 and 1.15 mm. It reports
 ≤ 1.5; ``sphere_over_member_cpu`` the same on CPU time, the figure to read on a loaded
 machine).
 
-Prints one JSON line. Compilation (or loading from the Numba cache) is excluded from the
+With ``--threads`` ≥ 2 it also reports ``latency_ns``: the time to hand a cache line
+between the first two CPUs, just before and after the best window (``two_threads.py``
+explains why a two-thread figure means little without it). Prints one JSON line. Compilation (or loading from the Numba cache) is excluded from the
 timed window and reported as ``compile_s``. The compacted packing is cached under
 ``--cache`` (default benchmarks/.cache, keyed by the digest of ``dem/lab/packing.py`` and
 ``dem/lab/samples.py``) so repeated runs skip the compaction; ``--packing FILE`` times a given
@@ -116,11 +118,24 @@ def main(argv=None):
     best = float("inf")
     reb0 = int(sim.state.acc[L.A_NREB])
     cpu_best = float("inf")
+    probe, latency = None, []
+    cpus = sorted(os.sched_getaffinity(0))
+    if args.threads >= 2 and len(cpus) >= 2:
+        # two threads gain with the speed of a cache line between the CPUs (two_threads.py)
+        import tempfile
+        sys.path.insert(0, str(Path(__file__).parent))
+        from two_threads import _latency_probe
+        probe_dir = tempfile.TemporaryDirectory()
+        probe = _latency_probe(probe_dir.name, cpus)
     for _ in range(args.repeat):
+        lat0 = probe() if probe else None
         t = time.perf_counter()
         c = time.process_time()
         sim.run(args.steps, chunk=args.steps)
-        best = min(best, time.perf_counter() - t)
+        wall = time.perf_counter() - t
+        if wall < best:
+            best = wall
+            latency = None if probe is None else [lat0, probe()]
         cpu_best = min(cpu_best, time.process_time() - c)
     coord = sim.coordination()
     nbytes = sum(a.nbytes for a in sim.state.as_dict().values())
@@ -140,6 +155,9 @@ def main(argv=None):
         "compaction_steps": compaction_steps,
         "q_kpa": round((sim.stress[0, 0] - sim.stress[1, 1]) / 1e3, 2),
         "threading": sim.threading(),
+        # ns to hand a cache line between the first two CPUs, before and after the best
+        # window (threads >= 2 and a C compiler; see two_threads.py)
+        "latency_ns": latency or None,
     }
     if args.clumps:
         out.update(_clump_scene(args, cache, out["particle_steps_per_s"],
