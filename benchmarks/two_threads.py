@@ -18,13 +18,14 @@ compression at 3.07 1/s, lateral stresses servo-held at 100 kPa):
 
 * ``latency_ns``: the one-way time to hand a cache line from one CPU to the other, just
   before and just after the parallel timing (``coherence_latency.c``, compiled with the
-  system's C compiler; left out when there is none). The two threads of the parallel kernel
-  share what lies on either side of their split — positions of the boundary particles, the
-  pair outputs of pairs that straddle it, ~2000 cache lines a step at N = 2000 — and pay
-  this latency for each; independent processes share nothing and do not. On the KVM guest
-  of issue 8 it was 30–80 ns (the vCPUs on cores sharing a cache) or 190–300 ns (not), in
-  stretches of minutes, and the parallel kernel's speed-up followed it (1.58× against
-  1.06× at the same ceiling of 1.9).
+  system's C compiler; left out when there is none). Independent processes share nothing;
+  the two threads of the parallel kernel share what lies on either side of their split
+  (``shared_lines_per_step``: rows of the boundary particles, outputs of the pairs that
+  straddle it, ~1900 cache lines a step at N = 2000) and meet twice a step. On the KVM
+  guest of issue 8 the latency was 30–80 ns (the vCPUs on cores sharing a cache) or
+  190–480 ns (not), in stretches of minutes, and the parallel kernel's speed-up followed it
+  (1.58× against 1.06× at the same ceiling of 1.9) — though halving the shared lines did
+  not move the far windows (README, issue 8's late-night paragraph).
 
 Per window: ``speedup`` = serial / parallel and ``efficiency`` = speedup / ceiling. The
 summary gives their medians, the speed-up over the windows whose ceiling is at least
