@@ -23,7 +23,9 @@ machine).
 
 With ``--threads`` ≥ 2 it also reports ``latency_ns``: the time to hand a cache line
 between the first two CPUs, just before and after the best window (``two_threads.py``
-explains why a two-thread figure means little without it). Prints one JSON line. Compilation (or loading from the Numba cache) is excluded from the
+explains why a two-thread figure means little without it).
+
+Prints one JSON line. Compilation (or loading from the Numba cache) is excluded from the
 timed window and reported as ``compile_s``. The compacted packing is cached under
 ``--cache`` (default benchmarks/.cache, keyed by the digest of ``dem/lab/packing.py`` and
 ``dem/lab/samples.py``) so repeated runs skip the compaction; ``--packing FILE`` times a given
@@ -133,10 +135,10 @@ def main(argv=None):
         c = time.process_time()
         sim.run(args.steps, chunk=args.steps)
         wall = time.perf_counter() - t
+        cpu_best = min(cpu_best, time.process_time() - c)
         if wall < best:
             best = wall
             latency = None if probe is None else [lat0, probe()]
-        cpu_best = min(cpu_best, time.process_time() - c)
     coord = sim.coordination()
     nbytes = sum(a.nbytes for a in sim.state.as_dict().values())
     out = {
