@@ -97,8 +97,9 @@ def _latency_probe(workdir, cpus):
 def _shared_lines(s):
     """Cache lines of one step that one thread writes and the other reads, for the engine
     state ``s`` (its ``pdat``, ``pij``, ``o``, ``npairs``), when the pair loop and the
-    particle loop are each cut into two contiguous halves of their chunks (the static
-    schedule of Numba's parfors on two threads): {"pdat": …, "o": …}. What the step reads
+    particle loop are each cut into two contiguous halves of their chunks, the first
+    thread taking the larger half of an odd count (the static schedule of Numba's parfors
+    on two threads, omp and tbb alike): {"pdat": …, "o": …}. What the step reads
     of a line the other thread wrote in the previous loop is a transfer between the cores."""
     import numpy as np
     from dem.engine import layout as L
@@ -174,7 +175,8 @@ def main(argv=None):
 
     probe = _latency_probe(tmp.name, cpus)
     if probe is None:
-        print("no C compiler: the cache-line latency is not measured", file=sys.stderr)
+        print("the cache-line latency is not measured (no C compiler, or the probe failed)",
+              file=sys.stderr)
 
     import multiprocessing as mp
     ctx = mp.get_context("spawn")
