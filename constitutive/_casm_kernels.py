@@ -12,9 +12,10 @@ import math
 import numpy as np
 from numba import njit
 
+from ._driver_kernels import drive
 from ._kernels import OK, NO_CONVERGENCE, OUTSIDE_DOMAIN, lode
 from ._state_kernels import (_FM, csl, trial_state, lode_x3, write_stress, tangent, deviator_q,
-                             run_batch)
+                             run_batch, run_serial)
 
 C_M, C_ALPHA, C_K, C_N, C_LNR, C_PSIREF, C_KAP, C_GAM, C_LAM, C_XI, C_PREF, C_CG, C_PMIN, \
     C_TOL, C_MAXIT, C_MAXSUB = range(16)
@@ -266,6 +267,7 @@ def casm_step(sig, sv, de, pr, sig_out, sv_out, D, w, J, Ji):
     return OK
 
 
+@njit(cache=True, parallel=True, fastmath=_FM, error_model="numpy")
 def casm_batch(sig, sv, de, pr, sig_out, sv_out, D, status):
     """S/CASM over N points (see ``_state_kernels.run_batch``)."""
     run_batch(casm_step, sig, sv, de, pr, sig_out, sv_out, D, status, NW,
@@ -290,3 +292,20 @@ def casm_yield_batch(sig, sv, pr, out):
         Y, _ = ypow(q / p, pr[C_K] * g, pr[C_N])
         px = px_of(p, sv[k, V_E], pr)
         out[k] = max((p * (1.0 + Y) - px) / px, q / (ETA_T * p) - 1.0)
+
+
+# ====================================================================== driver
+# The driver's Newton loop (``_driver_kernels.drive``) on one point: casm_serial, the
+# batch on one thread (``_state_kernels.run_serial``).
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def casm_serial(sig, sv, de, pr, sig_out, sv_out, D, status):
+    run_serial(casm_step, sig, sv, de, pr, sig_out, sv_out, D, status, NW, int(pr[C_MAXSUB]),
+               V_NIT, V_PLASTIC)
+
+
+@njit(cache=True, error_model="numpy")
+def drive_casm(args):
+    return drive(casm_serial, args)
+
+
+DRIVES = {casm_batch: drive_casm}   # the kernel batch_kernel() names

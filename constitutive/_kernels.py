@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from ._driver_kernels import drive
 
 # No fast-math: with value-changing flags (reassoc, contract, arcp, afn) a callee's own
 # compilation and its copy linked into a batch kernel round differently, and which copy
@@ -1465,3 +1466,28 @@ def yield_batch(sig, sv, props, out):
     model = int(props[P_MODEL])
     for i in range(sig.shape[0]):
         out[i] = _fval(model, sig[i], sv[i, S_PX], props)
+
+
+# ====================================================================== driver
+# The driver's Newton loop (``_driver_kernels.drive``) on this module's batch kernels, one
+# cached wrapper per kernel (a loop compiled with a kernel argument is not cached).
+
+
+@njit(cache=True, error_model="numpy")
+def drive_implicit_frozen(args):
+    return drive(implicit_batch_frozen, args)
+
+
+@njit(cache=True, error_model="numpy")
+def drive_implicit_secant(args):
+    return drive(implicit_batch_secant, args)
+
+
+@njit(cache=True, error_model="numpy")
+def drive_explicit(args):
+    return drive(explicit_batch, args)
+
+
+DRIVES = {implicit_batch_frozen: drive_implicit_frozen,
+          implicit_batch_secant: drive_implicit_secant,
+          explicit_batch: drive_explicit}

@@ -10,9 +10,10 @@ import math
 import numpy as np
 from numba import njit
 
+from ._driver_kernels import drive
 from ._kernels import OK, NO_CONVERGENCE, OUTSIDE_DOMAIN
 from ._state_kernels import (_FM, csl, trial_state, lode_x3, inv3, write_stress, tangent,
-                             deviator_q, run_batch)
+                             deviator_q, run_batch, run_serial)
 
 N_MTC, N_LODE, N_CHI, N_H0, N_HY, N_IR, N_A, N_GAM, N_LAM, N_XI, N_PREF, N_PMIN, N_TOL, \
     N_MAXIT, N_MAXSUB, N_HMIN = range(16)
@@ -193,6 +194,7 @@ def ns_step(sig, sv, de, pr, sig_out, sv_out, D, w, J, Ji):
     return OK
 
 
+@njit(cache=True, parallel=True, fastmath=_FM, error_model="numpy")
 def ns_batch(sig, sv, de, pr, sig_out, sv_out, D, status):
     """Nor-Sand over N points (see ``_state_kernels.run_batch``)."""
     run_batch(ns_step, sig, sv, de, pr, sig_out, sv_out, D, status, NW, int(pr[N_MAXSUB]),
@@ -208,3 +210,20 @@ def ns_yield_batch(sig, sv, pr, out):
         x3 = lode_x3(s, q, w[6:12])
         M, _ = m_theta(x3, pr)
         out[k] = yield_ns(p, q, sv[k, V_PI], M)
+
+
+# ====================================================================== driver
+# The driver's Newton loop (``_driver_kernels.drive``) on one point: ns_serial, the
+# batch on one thread (``_state_kernels.run_serial``).
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def ns_serial(sig, sv, de, pr, sig_out, sv_out, D, status):
+    run_serial(ns_step, sig, sv, de, pr, sig_out, sv_out, D, status, NW, int(pr[N_MAXSUB]),
+               V_NIT, V_PLASTIC)
+
+
+@njit(cache=True, error_model="numpy")
+def drive_ns(args):
+    return drive(ns_serial, args)
+
+
+DRIVES = {ns_batch: drive_ns}   # the kernel batch_kernel() names

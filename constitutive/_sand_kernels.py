@@ -31,12 +31,14 @@ from numba import njit, prange
 from ._kernels import (_FM, OK, NO_CONVERGENCE, BAD_INPUT, MAX_SUBSTEPS, LIQUEFIED,
                        VOID_RATIO, NON_FINITE, _finite, _iso_tangent, pegasus_step,
                        voigt_square)
+from ._driver_kernels import drive
 
 # ---------------------------------------------------------------- layouts
 (Q_G0, Q_NU, Q_M, Q_C, Q_LAMC, Q_EC0, Q_XI, Q_MCONE, Q_H0, Q_CH, Q_NB, Q_A0, Q_ND,
  Q_ZMAX, Q_CZ, Q_PA, Q_PMIN, Q_KF, Q_CF, Q_STOL, Q_FTOL, Q_MAXSTEPS, Q_UTOL,
- Q_TANG, Q_INTEG, Q_CPIT, Q_CPSPLIT, Q_CPTOL, Q_CPMID, Q_CPETOL, Q_CPLINE, Q_CPDP) = range(32)
-NQ = 32
+ Q_TANG, Q_INTEG, Q_CPIT, Q_CPSPLIT, Q_CPTOL, Q_CPMID, Q_CPETOL, Q_CPLINE, Q_CPDP,
+ Q_NE, Q_CNB, Q_NP) = range(35)
+NQ = 35
 SPLIT = -1           # internal status of _cp_step: the increment is too large, subdivide
 TANGENT_CONTINUUM, TANGENT_ALGORITHMIC = 0, 1     # values of props[Q_TANG]
 INTEG_EXPLICIT, INTEG_CUTTING_PLANE = 0, 1        # values of props[Q_INTEG]
@@ -72,28 +74,24 @@ def _dd(a, i, b, j):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
-def _sq(n, k):
-    """(n.n)_k, the k-th Voigt component of the square of a symmetric tensor n."""
-    if k == 0:
-        return n[0] * n[0] + n[3] * n[3] + n[4] * n[4]
-    if k == 1:
-        return n[3] * n[3] + n[1] * n[1] + n[5] * n[5]
-    if k == 2:
-        return n[4] * n[4] + n[5] * n[5] + n[2] * n[2]
-    if k == 3:
-        return n[0] * n[3] + n[3] * n[1] + n[4] * n[5]
-    if k == 4:
-        return n[0] * n[4] + n[3] * n[5] + n[4] * n[2]
-    return n[3] * n[4] + n[1] * n[5] + n[5] * n[2]
+def _pressure_factor(x, ne):
+    """(p/p_a)^n_e of the elastic moduli, x = p/p_a > 0; the published n_e = 1/2 by a
+    square root (the default's results stay those of the plain formula)."""
+    if ne == 0.5:
+        return math.sqrt(x)
+    if ne == 0.0:
+        return 1.0
+    return math.exp(ne * math.log(x))
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def moduli(p, e, pr):
-    """Hypoelastic moduli (Pa): G = G0 p_a (2.97 - e)^2/(1 + e) (p/p_a)^(1/2),
-    K = 2(1 + nu)/(3(1 - 2 nu)) G (Dafalias & Manzari 2004), p floored at p_min."""
+    """Hypoelastic moduli (Pa): G = G0 p_a (2.97 - e)^2/(1 + e) (p/p_a)^n_e,
+    K = 2(1 + nu)/(3(1 - 2 nu)) G, p floored at p_min. Dafalias & Manzari (2004) have
+    n_e = 1/2; a packing of linear springs has n_e ≈ 0.05–0.2 (docs/heldout.md)."""
     pa = pr[Q_PA]
     pp = max(p, pr[Q_PMIN])
-    G = pr[Q_G0] * pa * (2.97 - e) ** 2 / (1.0 + e) * math.sqrt(pp / pa)
+    G = pr[Q_G0] * pa * (2.97 - e) ** 2 / (1.0 + e) * _pressure_factor(pp / pa, pr[Q_NE])
     nu = pr[Q_NU]
     return G, 2.0 * (1.0 + nu) / (3.0 * (1.0 - 2.0 * nu)) * G
 
@@ -143,8 +141,11 @@ def _plastic(y, ain, pr, w, stiff=True):
     the explicit scheme's step bound), w[28] ||r - alpha||.
     Dafalias & Manzari (2004): n = (r - alpha)/||r - alpha||, cos 3theta = sqrt6 tr n^3,
     g = 2c/((1 + c) - (1 - c) cos 3theta); alpha^b,d = sqrt(2/3)(g M exp(-+n_b,d psi) - m) n
-    (eq. 19); K_p = 2/3 p h (alpha^b - alpha):n with h = b0/((alpha - alpha_in):n),
-    b0 = G0 h0 (1 - c_h e)(p/p_a)^(-1/2) (eq. 24); D = A0 (1 + <z:n>)(alpha^d - alpha):n;
+    (eq. 19), n_b scaled by ((1 + c_nb) + (1 - c_nb) cos 3theta)/2 where c_nb != 1 (a
+    DEM's peak is more Lode-dependent than its critical state, docs/heldout.md; at
+    psi = 0 the surfaces meet whatever c_nb, so the critical state stays unique); K_p = 2/3 p h (alpha^b - alpha):n with h = b0/((alpha - alpha_in):n),
+    b0 = G0 h0 (1 - c_h e)(p/p_a)^(-1/2) (eq. 24); D = A0 (1 + <z:n>)(alpha^d - alpha):n
+    (times (p/p_a)^-n_p where n_p != 0);
     R' = B n - C (n^2 - I/3), B = 1 + 3/2 (1 - c)/c g cos 3theta,
     C = 3 sqrt(3/2) (1 - c)/c g; N = alpha:n + sqrt(2/3) m (df/dsigma = n - N/3 I);
     plus the fabric term k_F (F - (F:n) n) in R' (orthogonal to n, so it leaves the
@@ -167,7 +168,8 @@ def _plastic(y, ain, pr, w, stiff=True):
     # one logarithm for both powers of p/p_a (the elastic 1/2 and the CSL's xi)
     lp = math.log(max(p, pr[Q_PMIN]) / pa)
     sp = math.sqrt(max(p, pr[Q_PMIN]) / pa)
-    G = pr[Q_G0] * pa * (2.97 - e) ** 2 / (1.0 + e) * sp
+    ne = pr[Q_NE]
+    G = pr[Q_G0] * pa * (2.97 - e) ** 2 / (1.0 + e) * (sp if ne == 0.5 else math.exp(ne * lp))
     nu = pr[Q_NU]
     K = 2.0 * (1.0 + nu) / (3.0 * (1.0 - 2.0 * nu)) * G
     c = pr[Q_C]
@@ -179,8 +181,10 @@ def _plastic(y, ain, pr, w, stiff=True):
     tn3 = q0 * n0 + q1 * n1 + q2 * n2 + 2.0 * (q3 * n3 + q4 * n4 + q5 * n5)
     c3 = min(max(SQ6 * tn3, -1.0), 1.0)
     g = 2.0 * c / ((1.0 + c) - (1.0 - c) * c3)
+    cnb = pr[Q_CNB]
+    nb = pr[Q_NB] if cnb == 1.0 else pr[Q_NB] * 0.5 * ((1.0 + cnb) + (1.0 - cnb) * c3)
     psi = e - (pr[Q_EC0] - pr[Q_LAMC] * math.exp(pr[Q_XI] * lp))
-    ab = SQ23 * (g * M * math.exp(-pr[Q_NB] * psi) - m)
+    ab = SQ23 * (g * M * math.exp(-nb * psi) - m)
     ad = SQ23 * (g * M * math.exp(pr[Q_ND] * psi) - m)
     an = _dd(y, Y_AL, w, 0)
     zn = _dd(y, Y_Z, w, 0)
@@ -194,6 +198,8 @@ def _plastic(y, ain, pr, w, stiff=True):
     h = pr[Q_G0] * pr[Q_H0] * (1.0 - pr[Q_CH] * e) / (sp * max(a_ain, 1e-12))
     Kp = 2.0 / 3.0 * p * h * (ab - an)
     Ad = pr[Q_A0] * (1.0 + max(zn, 0.0))
+    if pr[Q_NP] != 0.0:
+        Ad *= math.exp(-pr[Q_NP] * lp)
     D = Ad * (ad - an)
     ic = (1.0 - c) / c
     B = 1.0 + 1.5 * ic * g * c3
@@ -272,8 +278,8 @@ def _plastic_rate(y, w, de, L, pr, dy):
 
 # :func:`_plastic` and :func:`_plastic_rate` are inlined into the cutting-plane return,
 # which is bound by their calls (each passes its arrays as 7 words on the stack); every
-# inlined copy costs compile time, so the explicit scheme, whose substeps cost ~10x a
-# call, and the return's cold paths call them through these
+# inlined copy costs compile time, so the explicit scheme, whose substeps cost far more
+# than a call, and the return's cold paths call them through these
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def _plastic_call(y, ain, pr, w):
     return _plastic(y, ain, pr, w)
@@ -758,9 +764,10 @@ def _line_root(y, dy, dl, tol, rc, ntr):
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
 def _cp_predictor(y, de, pr):
     """Elastic predictor on y in place; returns the end void ratio. With e at its mean
-    over the increment, K = k sqrt(p) and G = g sqrt(p) (Dafalias & Manzari 2004) give
-    dp = k sqrt(p) d eps_v exactly: sqrt(p_1) = sqrt(p_0) + k d eps_v / 2, and sqrt(p),
-    linear in eps_v, averages to (sqrt(p_0) + sqrt(p_1))/2 for the deviator. p_1 <= p_min
+    over the increment, K = k p^n_e integrates exactly: p_1^(1 - n_e) = p_0^(1 - n_e)
+    + (1 - n_e) k d eps_v; for n_e = 1/2 (Dafalias & Manzari 2004) sqrt(p) is linear in
+    eps_v and averages to (sqrt(p_0) + sqrt(p_1))/2 for the deviator exactly, otherwise
+    G takes the trapezoidal mean of its end values. p_1 <= p_min
     (a dilative increment that unloads to zero stress) is returned as it is for the
     caller's LIQUEFIED test."""
     p0 = (y[0] + y[1] + y[2]) / 3.0
@@ -768,14 +775,27 @@ def _cp_predictor(y, de, pr):
     dev = de[0] + de[1] + de[2]
     e1 = (1.0 + e0) * math.exp(-dev) - 1.0
     G, K = moduli(p0, 0.5 * (e0 + e1), pr)
-    s0 = math.sqrt(max(p0, pr[Q_PMIN]))
-    s1 = s0 + 0.5 * K / s0 * dev
-    if s1 > 0.0:
-        dp = s1 * s1 - p0
-        G *= 0.5 * (s0 + s1) / s0
+    ne = pr[Q_NE]
+    if ne == 0.5:
+        s0 = math.sqrt(max(p0, pr[Q_PMIN]))
+        s1 = s0 + 0.5 * K / s0 * dev
+        if s1 > 0.0:
+            dp = s1 * s1 - p0
+            G *= 0.5 * (s0 + s1) / s0
+        else:
+            dp = -p0
+            G *= 0.5
     else:
-        dp = -p0
-        G *= 0.5
+        # K = k p^n_e: p^(1 - n_e) is linear in eps_v; G by the trapezoidal rule
+        pp = max(p0, pr[Q_PMIN])
+        b = 1.0 + (1.0 - ne) * K / pp * dev
+        if b > 0.0:
+            lb = math.log(b)
+            dp = pp * math.exp(lb / (1.0 - ne)) - p0
+            G *= 0.5 * (1.0 + math.exp(lb * ne / (1.0 - ne)))
+        else:
+            dp = -p0
+            G *= 0.5
     d3 = dev / 3.0
     for i in range(3):
         y[i] += dp + 2.0 * G * (de[i] - d3)
@@ -889,8 +909,8 @@ def _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0, can_split, mid):
     # a return whose plastic stress change (the sum of |dl| ||d sigma/dl|| over its
     # steps) exceeds props[Q_CPDP] of the trial stress is subdivided where subdivision
     # is left: the error estimate of the first step cannot see how far a large
-    # increment carries the state (1 % increments towards p_min ended at 77 kPa instead
-    # of 2.6 kPa, reversals into extension with the wrong sign of q, without this bound)
+    # increment carries the state (towards p_min, or a reversal into extension; the
+    # cases: docs/performance.md, "Lab-tool fit", 2026-12-22)
     dpmax = (pr[Q_CPDP] * math.sqrt(_dd(y, 0, y, 0)) if can_split else math.inf)
     acc = 0.0
     # ... and so is one whose back-stress ratio moves by more than props[Q_CPDP] (in
@@ -1173,8 +1193,8 @@ def sand_batch_explicit(sig, sv, de, pr, sig_out, sv_out, D, status):
 def sand_batch_cutting_plane(sig, sv, de, pr, sig_out, sv_out, D, status):
     n = sig.shape[0]
     if pr[Q_TANG] != TANGENT_ALGORITHMIC:
-        # chunks with their own work arrays: the return costs ~1 us, a heap allocation
-        # per point would be a tenth of it
+        # chunks with their own work arrays: a heap allocation per point would be a
+        # large share of a return (docs/performance.md)
         nch = (n + 255) // 256
         for c in prange(nch):
             y = np.empty(NY)
@@ -1224,3 +1244,22 @@ def sand_yield_batch(sig, sv, pr, out):
             y[i] = sig[k, i]
             y[Y_AL + i] = sv[k, T_ALPHA + i]
         out[k] = fcone(y, pr)
+
+
+# ====================================================================== driver
+# The driver's Newton loop (``_driver_kernels.drive``) on this module's batch kernels, one
+# cached wrapper per kernel (a loop compiled with a kernel argument is not cached).
+
+
+@njit(cache=True, error_model="numpy")
+def drive_explicit(args):
+    return drive(sand_batch_explicit, args)
+
+
+@njit(cache=True, error_model="numpy")
+def drive_cutting_plane(args):
+    return drive(sand_batch_cutting_plane, args)
+
+
+DRIVES = {sand_batch_explicit: drive_explicit,
+          sand_batch_cutting_plane: drive_cutting_plane}

@@ -162,7 +162,7 @@ def deviator_q(sig, s):
                                + 2.0 * (s[3] * s[3] + s[4] * s[4] + s[5] * s[5])))
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def update_point(step, sig, sv, de, pr, sig_out, sv_out, D, w, J, Ji, maxsub, i_nit,
                  i_plastic):
     """One increment of a model's ``step(sig, sv, de, pr, sig_out, sv_out, D, w, J, Ji)``
@@ -201,11 +201,13 @@ def update_point(step, sig, sv, de, pr, sig_out, sv_out, D, w, J, Ji, maxsub, i_
     return st
 
 
-@njit(cache=True, parallel=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, parallel=True, fastmath=_FM, error_model="numpy", inline="always")
 def run_batch(step, sig, sv, de, pr, sig_out, sv_out, D, status, nw, maxsub, i_nit,
               i_plastic):
     """:func:`update_point` over N points, in chunks of 256 with their own work arrays
-    (a heap allocation per point would cost a tenth of a return)."""
+    (a heap allocation per point would be a large share of a return). Inlined into each
+    model's batch kernel (``ns_batch``, ``casm_batch``): a compiled function taking the
+    step as an argument is not cached by Numba, so every process would compile it."""
     n = sig.shape[0]
     nch = (n + 255) // 256
     for c in prange(nch):
@@ -215,3 +217,18 @@ def run_batch(step, sig, sv, de, pr, sig_out, sv_out, D, status, nw, maxsub, i_n
         for k in range(c * n // nch, (c + 1) * n // nch):
             status[k] = update_point(step, sig[k], sv[k], de[k], pr, sig_out[k], sv_out[k],
                                      D[k], w, J, Ji, maxsub, i_nit, i_plastic)
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def run_serial(step, sig, sv, de, pr, sig_out, sv_out, D, status, nw, maxsub, i_nit,
+               i_plastic):
+    """:func:`update_point` over N points on one thread with one set of work arrays: the
+    kernel of the driver's one material point (``_driver_kernels.drive``), where a
+    parallel region's launch would cost more than the return. Inlined, as
+    :func:`run_batch`, into each model's kernel."""
+    w = np.empty(nw)
+    J = np.empty((3, 3))
+    Ji = np.empty((3, 3))
+    for k in range(sig.shape[0]):
+        status[k] = update_point(step, sig[k], sv[k], de[k], pr, sig_out[k], sv_out[k],
+                                 D[k], w, J, Ji, maxsub, i_nit, i_plastic)

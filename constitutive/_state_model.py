@@ -16,8 +16,9 @@ import math
 
 import numpy as np
 
+from .conventions import check_range
 from .csl import LinearCSL, PowerCSL
-from .model import _num, batch_yield
+from .model import batch_yield
 
 INF = math.inf
 
@@ -33,14 +34,14 @@ class StateModel:
     def _check_bounds(self):
         for name, (lo, hi) in self.BOUNDS.items():
             closed = name in self.CLOSED
-            _num(name, getattr(self, name), None if lo == -INF else lo,
-                 None if hi == INF else hi, lo_open=not closed, hi_open=not closed)
+            check_range(name, getattr(self, name), lo, hi, lo_open=not closed,
+                        hi_open=not closed)
         for name in ("maxit", "max_subdivisions"):
             v = getattr(self, name)
             lo, hi = (1, 200) if name == "maxit" else (0, 20)
             if not (isinstance(v, (int, np.integer)) and lo <= v <= hi):
                 raise ValueError(f"{name} = {v!r} must be an integer in [{lo}, {hi}]")
-        _num("tol", self.tol, 0.0, 1e-4)
+        check_range("tol", self.tol, 0.0, 1e-4, lo_open=True, hi_open=True)
 
     @classmethod
     def from_dict(cls, d):

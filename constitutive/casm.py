@@ -48,8 +48,8 @@ from typing import Optional
 import numpy as np
 
 from ._state_model import INF, StateModel
-from .conventions import lode_factor
-from .model import _num, initial_stress
+from .conventions import check_range, lode_factor
+from .model import initial_stress
 
 NSTATV_CASM = 7
 STATEV_NAMES_CASM = ("p_x", "e", "eps_v_p", "eps_q_p", "psi", "iterations", "plastic")
@@ -97,8 +97,8 @@ class SCASM(StateModel):
     statev_names = STATEV_NAMES_CASM
 
     def __post_init__(self):
-        _num("k", self.k, 0.0, 10.0)
-        _num("n", self.n, 0.0, 1.0)
+        check_range("k", self.k, 0.0, 10.0, lo_open=True, hi_open=True)
+        check_range("n", self.n, 0.0, 1.0, lo_open=True, hi_open=True)
         if self.M_c is None:
             object.__setattr__(self, "M_c", self.k * (self.n / (1.0 - self.n)) ** self.n)
         if self.M_e is None:
@@ -106,8 +106,8 @@ class SCASM(StateModel):
         if self.psi_ref is None:
             object.__setattr__(self, "psi_ref", self.lam - self.kappa)
         self._check_bounds()
-        _num("M_e/M_c", self.M_e / self.M_c, 0.62, 1.0, lo_open=False, hi_open=False)
-        _num("p_min", self.p_min, 0.0, None)
+        check_range("M_e/M_c", self.M_e / self.M_c, 0.62, 1.0, lo_open=False, hi_open=False)
+        check_range("p_min", self.p_min, 0.0, math.inf, lo_open=True, hi_open=True)
         if self.xi == 0.0 and not self.lam > self.kappa:
             raise ValueError(f"lam = {self.lam!r} must be > kappa = {self.kappa!r} "
                              "(allowed range: lam in (kappa, 2))")
@@ -160,9 +160,9 @@ class SCASM(StateModel):
     def e_on_surface(self, p0: float, q0: float = 0.0, sin3theta: float = 1.0) -> float:
         """Void ratio of the state (p0, q0) (Pa; Lode angle ``sin3theta``, 1 = triaxial
         compression) on the surface: psi = psi_ref [ln r - ln(1 + (eta/k(theta))^(1/n))]."""
-        _num("p0", p0, 0.0, None)
-        _num("q0", q0, 0.0, None, lo_open=False)
-        _num("sin3theta", sin3theta, -1.0, 1.0, lo_open=False, hi_open=False)
+        check_range("p0", p0, 0.0, math.inf, lo_open=True, hi_open=True)
+        check_range("q0", q0, 0.0, math.inf, lo_open=False, hi_open=True)
+        check_range("sin3theta", sin3theta, -1.0, 1.0, lo_open=False, hi_open=False)
         g = float(lode_factor(sin3theta, self.M_e / self.M_c))
         Y = (q0 / (p0 * self.k * g)) ** (1.0 / self.n)
         return float(self.csl.e_c(p0)) + self.psi_ref * (math.log(self.r) - math.log1p(Y))

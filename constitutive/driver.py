@@ -17,17 +17,22 @@ condition.
 """
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
 
+from . import _driver_kernels as DK
 from . import _kernels as K
 from . import paths as P
-from .conventions import strain_to_tensor, stress_to_tensor
-from .model import CriticalStateModel, update_batch, check_initial_state
+from .conventions import pq, strain_to_tensor, strain_vq, stress_to_tensor
+from .model import CriticalStateModel, batch_kernel_of, update_batch, check_initial_state
 
 _IDX2 = (0, 1, 3)  # 2D components 11, 22, 12 in the 3D Voigt vector
+#: run the increments of a segment in Numba (``_driver_kernels.drive``) where the model's
+#: kernel module offers it; False: one Python Newton per increment (the same iteration)
+NUMBA_LOOP = True
 
 
 @dataclass(frozen=True)
@@ -106,6 +111,67 @@ class _Runner:
         self.maxit = maxit
         self.max_dstrain = max_dstrain
         self.D = None
+        # the Numba loop over a segment's increments (``_driver_kernels.drive``) where the
+        # model's kernel module has one; else increment by increment in Python
+        kernel, self.pr, _ = batch_kernel_of(model, integrator)
+        mod = sys.modules.get(getattr(kernel, "__module__", ""), None)
+        self.drive = getattr(mod, "DRIVES", {}).get(kernel) if NUMBA_LOOP else None
+
+    def segment(self, sig, sv, A, B, C):
+        """The increments of right-hand sides ``C`` (n, 6) under fixed control rows A, B
+        from (sig, sv): a list of (sig, sv, d_eps, iterations) per increment done, and
+        the :class:`_Fail` that stopped them (None when all ran)."""
+        if self.drive is None:
+            out = []
+            try:
+                for c in C:
+                    sig, sv, d, it = self.increment(sig, sv, A, B, c)
+                    out.append((sig, sv, d, it))
+            except _Fail as exc:
+                return out, exc
+            return out, None
+        out = []
+        while True:
+            n = C.shape[0]
+            so, svo, do = np.empty((n, 6)), np.empty((n, sv.shape[0])), np.empty((n, 6))
+            ito = np.zeros(n, dtype=np.int64)
+            info = np.zeros(2, dtype=np.int64)
+            D = np.zeros((6, 6)) if self.D is None else self.D.copy()
+            code, k = self.drive((np.ascontiguousarray(sig, float),
+                                  np.ascontiguousarray(sv, float), self.pr,
+                                  np.ascontiguousarray(A, float), np.ascontiguousarray(B, float),
+                                  np.ascontiguousarray(C, float), float(self.rtol),
+                                  int(self.maxit), float(self.max_dstrain), self.broyden, D,
+                                  self.D is not None, so, svo, do, ito, info,
+                                  DK.workspace(sv.shape[0])))
+            if k > 0:
+                self.D = D
+                sig, sv = so[k - 1], svo[k - 1]
+            out += [(so[i], svo[i], do[i], int(ito[i])) for i in range(k)]
+            if code != DK.HANDOFF:
+                break
+            # a control Jacobian near singular (least squares): this increment in Python
+            try:
+                sig, sv, d, it = self.increment(sig, sv, A, B, C[k])
+            except _Fail as exc:
+                return out, exc
+            out.append((sig, sv, d, it))
+            C = C[k + 1:]
+            if C.shape[0] == 0:
+                return out, None
+        if code == DK.DONE:
+            return out, None
+        if code == DK.KERNEL_FAILED:
+            return out, _Fail(int(info[0]), f"update failed: {K.STATUS[int(info[0])]}")
+        if code == DK.UNBOUNDED:
+            return out, _Fail(K.UNBOUNDED_STRAIN, (
+                "unbounded strain: singular control Jacobian (zero stiffness in a "
+                "stress-controlled direction)") if info[1] else (
+                "unbounded strain: the strain increment needed exceeds "
+                f"{self.max_dstrain} (stress control beyond the limit state, e.g. the "
+                "critical-state line)"))
+        return out, _Fail(K.UNBOUNDED_STRAIN if info[1] else K.NO_CONVERGENCE,
+                          f"driver Newton did not converge in {self.maxit} iterations")
 
     def increment(self, sig, sv, A, B, c):
         """Solve one increment; returns (sig, sv, d_eps, iterations)."""
@@ -199,9 +265,7 @@ def run_path(model: CriticalStateModel, path: P.Path, stress, statev,
     rows = []
 
     def record(seg_i, it):
-        S = stress_to_tensor(sig)
-        E = strain_to_tensor(eps)
-        rows.append((t, S, E, sv.copy(), seg_i, it))
+        rows.append((t, sig.copy(), eps.copy(), sv.copy(), seg_i, it))
 
     record(0, 0)
     status, message = K.OK, ""
@@ -215,11 +279,20 @@ def run_path(model: CriticalStateModel, path: P.Path, stress, statev,
             tseg = 0.0
             if seg.is_stress_driven():
                 start = _stress_vec_for(seg, sig).copy()
-                for k in range(1, n_steps + 1):
-                    A, B, c0, c1 = _embed(seg, *seg.constraint_rows(start, k / n_steps))
-                    sig, sv, d, it = run.increment(sig, sv, A, B, c0)
-                    eps = eps + d
-                    record(si, it)
+                rows_k = [_embed(seg, *seg.constraint_rows(start, k / n_steps))
+                          for k in range(1, n_steps + 1)]
+                A, B = rows_k[0][0], rows_k[0][1]
+                if all(np.array_equal(r[0], A) and np.array_equal(r[1], B) for r in rows_k):
+                    steps = [(A, B, np.array([r[2] for r in rows_k]))]
+                else:
+                    steps = [(r[0], r[1], r[2][None]) for r in rows_k]
+                for A, B, C in steps:
+                    done, fail = run.segment(sig, sv, A, B, C)
+                    for sig, sv, d, it in done:
+                        eps = eps + d
+                        record(si, it)
+                    if fail is not None:
+                        raise fail
                 continue
             rates = seg.strain_rates_vector()
             rmax = np.nanmax(np.abs(rates))
@@ -235,11 +308,13 @@ def run_path(model: CriticalStateModel, path: P.Path, stress, statev,
             A, B, c0, c1 = _embed(seg, *seg.constraint_rows())
             if known_T is not None:
                 dt = known_T / n_steps
-                for k in range(n_steps):
-                    sig, sv, d, it = run.increment(sig, sv, A, B, c0 + c1 * dt)
+                done, fail = run.segment(sig, sv, A, B, np.tile(c0 + c1 * dt, (n_steps, 1)))
+                for sig, sv, d, it in done:
                     eps = eps + d
                     t += dt
                     record(si, it)
+                if fail is not None:
+                    raise fail
                 continue
             dt = dstrain / rmax
             for k in range(100000):
@@ -274,14 +349,13 @@ def run_path(model: CriticalStateModel, path: P.Path, stress, statev,
         status, message = exc.code, str(exc)
 
     T = np.array([r[0] for r in rows])
-    S = np.array([r[1] for r in rows])
-    E = np.array([r[2] for r in rows])
+    S = stress_to_tensor(np.array([r[1] for r in rows]))
+    E = strain_to_tensor(np.array([r[2] for r in rows]))
     SV = np.array([r[3] for r in rows])
-    meas = lambda qn: np.array([P.measure(qn, s, e, 0.0, dim) for s, e in zip(S, E)])
-    p = meas("p")
-    q = meas("q")
-    return DriverResult(time=T, stress=S, strain=E, p=p, q=q, eta=q / p, ev=meas("ev"),
-                        eq=meas("eq"), e=SV[:, getattr(model, "e_index", K.S_E)], statev=SV,
+    p, q = pq(S, dim)          # the invariants of paths.measure, on every row at once
+    ev, eq = strain_vq(E, dim)
+    return DriverResult(time=T, stress=S, strain=E, p=p, q=q, eta=q / p, ev=ev,
+                        eq=eq, e=SV[:, getattr(model, "e_index", K.S_E)], statev=SV,
                         segment=np.array([r[4] for r in rows]),
                         iterations=np.array([r[5] for r in rows]), status=status,
                         message=message)

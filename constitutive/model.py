@@ -33,30 +33,11 @@ from typing import Optional, Union
 import numpy as np
 
 from . import _kernels as K
-from .conventions import fe_to_soil, soil_to_fe
+from .conventions import check_range, fe_to_soil, soil_to_fe
 
 NSTATV = K.NSTATV
 STATUS = K.STATUS
 STATEV_NAMES = ("p_x", "e", "eps_v_p", "eps_q_p", "v0", "iterations", "plastic")
-
-
-def _num(name, v, lo=None, hi=None, lo_open=True, hi_open=True, allow_none=False):
-    if v is None and allow_none:
-        return None
-    try:
-        v = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {v!r}") from None
-    rng = (("(" if lo_open else "[") + (f"{lo:g}" if lo is not None else "-inf") + ", "
-           + (f"{hi:g}" if hi is not None else "inf") + (")" if hi_open else "]"))
-    bad = not math.isfinite(v)
-    if lo is not None and (v <= lo if lo_open else v < lo):
-        bad = True
-    if hi is not None and (v >= hi if hi_open else v > hi):
-        bad = True
-    if bad:
-        raise ValueError(f"{name} = {v!r} is outside its allowed range {rng}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -79,14 +60,14 @@ class HypoElastic:
     secant_G: bool = False
 
     def __post_init__(self):
-        _num("kappa", self.kappa, 0.0, None)
+        check_range("kappa", self.kappa, 0.0, math.inf, lo_open=True, hi_open=True)
         if self.G is not None:
-            _num("G", self.G, 0.0, None)
+            check_range("G", self.G, 0.0, math.inf, lo_open=True, hi_open=True)
             if self.secant_G:
                 raise ValueError("secant_G: only with constant nu (G must be None)")
         else:
-            _num("nu", self.nu, -1.0, 0.5)
-        _num("p_min", self.p_min, 0.0, None)
+            check_range("nu", self.nu, -1.0, 0.5, lo_open=True, hi_open=True)
+        check_range("p_min", self.p_min, 0.0, math.inf, lo_open=True, hi_open=True)
 
 
 @dataclass(frozen=True)
@@ -95,10 +76,10 @@ class _Surface:
     M_e: Optional[float] = None
 
     def _check_M(self):
-        _num("M_c", self.M_c, 0.0, None)
+        check_range("M_c", self.M_c, 0.0, math.inf, lo_open=True, hi_open=True)
         me = self.M_c if self.M_e is None else self.M_e
-        _num("M_e", me, 0.0, None)
-        _num("M_e/M_c", me / self.M_c, 0.62, 1.0, lo_open=False, hi_open=False)
+        check_range("M_e", me, 0.0, math.inf, lo_open=True, hi_open=True)
+        check_range("M_e/M_c", me / self.M_c, 0.62, 1.0, lo_open=False, hi_open=False)
 
     @property
     def alpha(self):
@@ -135,8 +116,8 @@ class SSurface(_Surface):
     M_c: Optional[float] = None
 
     def __post_init__(self):
-        _num("k", self.k, 0.0, None)
-        _num("n", self.n, 0.0, 1.0)
+        check_range("k", self.k, 0.0, math.inf, lo_open=True, hi_open=True)
+        check_range("n", self.n, 0.0, 1.0, lo_open=True, hi_open=True)
         if self.M_c is None:
             object.__setattr__(self, "M_c", self.eta_cs)
         self._check_M()
@@ -185,15 +166,15 @@ class CriticalStateModel:
             raise ValueError("elasticity must be a HypoElastic")
         if not isinstance(self.surface, (OCC, MCC, SSurface)):
             raise ValueError("surface must be OCC, MCC or SSurface")
-        _num("lambda", self.hardening.lam, 0.0, None)
+        check_range("lambda", self.hardening.lam, 0.0, math.inf, lo_open=True, hi_open=True)
         if not self.hardening.lam > self.elasticity.kappa:
             raise ValueError(f"lambda = {self.hardening.lam!r} must be > kappa = "
                              f"{self.elasticity.kappa!r} (allowed range: lambda in (kappa, inf))")
         if self.flow not in ("associated", "camclay"):
             raise ValueError(f"flow must be 'associated' or 'camclay', got {self.flow!r}")
-        _num("tol", self.tol, 0.0, 1e-3)
-        _num("stol", self.stol, 0.0, 1e-1)
-        _num("ftol", self.ftol, 0.0, 1e-3)
+        check_range("tol", self.tol, 0.0, 1e-3, lo_open=True, hi_open=True)
+        check_range("stol", self.stol, 0.0, 1e-1, lo_open=True, hi_open=True)
+        check_range("ftol", self.ftol, 0.0, 1e-3, lo_open=True, hi_open=True)
 
     @property
     def props(self) -> np.ndarray:
@@ -244,7 +225,7 @@ class CriticalStateModel:
         overconsolidation ratio ``OCR`` = p_x / p_x(surface through the state) >= 1.
         A full Voigt ``stress`` (soil convention) may be given instead of p0/q0.
         Returns soil-convention stress (6,) and statev (NSTATV,)."""
-        _num("OCR", OCR, 1.0, None, lo_open=False)
+        check_range("OCR", OCR, 1.0, math.inf, lo_open=False, hi_open=True)
         sig, p = initial_stress(p0, e0, q0, stress)
         props = self.props
         px = OCR * self.px_on_surface(p, 0.0)
@@ -284,15 +265,15 @@ def initial_stress(p0, e0, q0=0.0, stress=None, p_min=0.0):
     """Soil-convention Voigt stress of an initial state -- mean stress ``p0`` (Pa) and
     axial (axis 3) triaxial-compression deviator ``q0``, or a given ``stress`` -- with its
     mean stress; ValueErrors for e0 <= 0 or a mean stress <= p_min."""
-    _num("e0", e0, 0.0, None)
+    check_range("e0", e0, 0.0, math.inf, lo_open=True, hi_open=True)
     if stress is None:
-        _num("p0", p0, 0.0, None)
-        _num("q0", q0, None, None)
+        check_range("p0", p0, 0.0, math.inf, lo_open=True, hi_open=True)
+        check_range("q0", q0, -math.inf, math.inf, lo_open=True, hi_open=True)
         sig = np.array([p0 - q0 / 3, p0 - q0 / 3, p0 + 2 * q0 / 3, 0, 0, 0], float)
     else:
         sig = np.asarray(stress, float).reshape(6).copy()
     p = sig[:3].mean()
-    _num("p0 (mean stress)", p, p_min, None)
+    check_range("p0 (mean stress)", p, p_min, math.inf, lo_open=True, hi_open=True)
     return sig, p
 
 
@@ -362,6 +343,23 @@ def _compile_notice(kernel):
           "runs)", file=sys.stderr, flush=True)
 
 
+def batch_kernel_of(props, integrator: Optional[str] = None):
+    """(kernel, props array, nstatv) of a model, a props array or a model with kernels of
+    its own (``batch_kernel``): the batch kernel :func:`update_batch` and the driver
+    (``constitutive.run_path``) call. ``integrator=None`` is the model's default
+    ("implicit" for the Cam-clay family)."""
+    if hasattr(props, "batch_kernel"):
+        kernel, pr = props.batch_kernel(integrator)
+        return kernel, pr, props.nstatv
+    integrator = "implicit" if integrator is None else integrator
+    pr = _props_of(props)
+    if integrator == "implicit":
+        return K.implicit_kernel(pr), pr, NSTATV
+    if integrator == "explicit":
+        return K.explicit_batch, pr, NSTATV
+    raise ValueError(f"integrator must be 'implicit' or 'explicit', got {integrator!r}")
+
+
 def update_batch(stress, statev, dstrain, props, integrator: Optional[str] = None,
                  convention: str = "fe", check: bool = True) -> UpdateResult:
     """Update N points: stress (N, 6), statev (N, NSTATV), dstrain (N, 6) engineering shear,
@@ -385,20 +383,7 @@ def update_batch(stress, statev, dstrain, props, integrator: Optional[str] = Non
     ``check_statev(statev)``; the conventions, checks and status handling are these."""
     if convention not in ("fe", "soil"):
         raise ValueError(f"convention must be 'fe' or 'soil', got {convention!r}")
-    if hasattr(props, "batch_kernel"):
-        kernel, pr = props.batch_kernel(integrator)
-        nsv = props.nstatv
-    else:
-        integrator = "implicit" if integrator is None else integrator
-        pr = _props_of(props)
-        nsv = NSTATV
-        if integrator == "implicit":
-            kernel = K.implicit_kernel(pr)
-        elif integrator == "explicit":
-            kernel = K.explicit_batch
-        else:
-            raise ValueError(f"integrator must be 'implicit' or 'explicit', got "
-                             f"{integrator!r}")
+    kernel, pr, nsv = batch_kernel_of(props, integrator)
     sig = np.ascontiguousarray(np.atleast_2d(stress), float)
     sv = np.ascontiguousarray(np.atleast_2d(statev), float)
     de = np.ascontiguousarray(np.atleast_2d(dstrain), float)

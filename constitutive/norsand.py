@@ -43,7 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._state_model import INF, StateModel
-from .model import _num, initial_stress
+from .conventions import check_range
+from .model import initial_stress
 
 NSTATV_NS = 8
 STATEV_NAMES_NS = ("p_i", "e", "eps_v_p", "eps_q_p", "psi", "psi_i", "iterations",
@@ -95,8 +96,8 @@ class NorSand(StateModel):
 
     def __post_init__(self):
         self._check_bounds()
-        _num("p_min", self.p_min, 0.0, None)
-        _num("H_min", self.H_min, 0.0, None)
+        check_range("p_min", self.p_min, 0.0, math.inf, lo_open=True, hi_open=True)
+        check_range("H_min", self.H_min, 0.0, math.inf, lo_open=True, hi_open=True)
 
     def _kernel(self):
         from . import _norsand_kernels as NK
@@ -146,7 +147,7 @@ class NorSand(StateModel):
         """(stress, statev) at mean stress ``p0`` (Pa), axial (axis 3) compression
         deviator ``q0`` or a soil-convention Voigt ``stress``, void ratio ``e0``, and
         ``OCR`` = p_i / p_i(surface through the state) >= 1 (1: on the surface)."""
-        _num("OCR", OCR, 1.0, None, lo_open=False)
+        check_range("OCR", OCR, 1.0, math.inf, lo_open=False, hi_open=True)
         sig, p = initial_stress(p0, e0, q0, stress)
         from .conventions import invariants
         _, q, th = invariants(sig)

@@ -43,15 +43,16 @@ shear). Tensor components in Voigt order, soil convention.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import _sand_kernels as SK
 from . import _kernels as K
-from .conventions import invariants, signed_q, stress_to_tensor
+from .conventions import check_range, invariants, signed_q, stress_to_tensor
 from .csl import P_ATM, PowerCSL
-from .model import _num, batch_yield, initial_stress
+from .model import batch_yield, initial_stress
 
 NSTATV_SAND = SK.NT
 T_EPS_P = SK.T_EPS_P
@@ -93,6 +94,17 @@ class DafaliasManzari:
     (below this fraction of the cone radius a correction goes to the exact root of f on
     its line, [0, 1]) and ``cp_dp`` (a return whose plastic stress change exceeds cp_dp of
     the trial stress, or whose alpha moves by more than cp_dp, is split).
+
+    Three extensions, all off by default (the paper's model): ``n_e`` -- the exponent of
+    the elastic moduli, G ∝ (p/p_a)^n_e, [0, 1); the paper's 1/2 is that of sands, a packing
+    of linear contact springs (the DEM's) has 0.05–0.2, which decides its undrained
+    response (docs/heldout.md); ``c_nb`` -- the ratio of n_b in triaxial extension to its
+    value in compression, n_b(theta) = n_b ((1 + c_nb) + (1 - c_nb) cos 3theta)/2, (0, 2]:
+    the peak's Lode dependence differs from the critical state's where c_nb != 1 (the
+    paper has 1); at psi = 0 it has no effect, so the critical state stays unique;
+    ``n_p`` -- the dilatancy's own pressure dependence, A_d = A0 (1 + <z:n>)(p/p_a)^-n_p,
+    [-1, 1] (the paper has 0): at the same eta and psi a dense DEM sample dilates a third
+    less undrained, at higher p, than drained (docs/heldout.md).
     """
     G0: float = 125.0
     nu: float = 0.05
@@ -126,6 +138,9 @@ class DafaliasManzari:
     cp_etol: float = 0.02
     cp_line: float = 0.5
     cp_dp: float = 0.5
+    n_e: float = 0.5
+    c_nb: float = 1.0
+    n_p: float = 0.0
 
     nstatv = NSTATV_SAND
     statev_names = STATEV_NAMES_SAND
@@ -136,34 +151,38 @@ class DafaliasManzari:
     driver_broyden = True
 
     def __post_init__(self):
-        _num("G0", self.G0, 0.0, None)
-        _num("nu", self.nu, -1.0, 0.5)
-        _num("M", self.M, 0.0, 3.0)
+        check_range("G0", self.G0, 0.0, math.inf, lo_open=True, hi_open=True)
+        check_range("nu", self.nu, -1.0, 0.5, lo_open=True, hi_open=True)
+        check_range("M", self.M, 0.0, 3.0, lo_open=True, hi_open=True)
         # the section of g(theta, c) is convex only for c >= 7/9; Toyoura's published
         # c = 0.712 is below that, so (0, 1] is accepted
-        _num("c", self.c, 0.0, 1.0, hi_open=False)
-        _num("lam_c", self.lam_c, 0.0, None)
-        _num("e_c0", self.e_c0, 0.0, None)
-        _num("xi", self.xi, 0.0, 1.0, hi_open=False)
-        _num("m", self.m, 0.0, None)
+        check_range("c", self.c, 0.0, 1.0, lo_open=True, hi_open=False)
+        check_range("lam_c", self.lam_c, 0.0, math.inf, lo_open=True, hi_open=True)
+        check_range("e_c0", self.e_c0, 0.0, math.inf, lo_open=True, hi_open=True)
+        check_range("xi", self.xi, 0.0, 1.0, lo_open=True, hi_open=False)
+        check_range("m", self.m, 0.0, math.inf, lo_open=True, hi_open=True)
         if not self.m < self.c * self.M:
             raise ValueError(f"m = {self.m!r} must be < c M = {self.c * self.M!r} "
                              "(allowed range (0, c M))")
-        _num("h0", self.h0, 0.0, None)
-        _num("c_h", self.c_h, 0.0, None, lo_open=False)
-        _num("n_b", self.n_b, 0.0, None, lo_open=False)
-        _num("A0", self.A0, 0.0, None, lo_open=False)
-        _num("n_d", self.n_d, 0.0, None, lo_open=False)
-        _num("z_max", self.z_max, 0.0, None, lo_open=False)
-        _num("c_z", self.c_z, 0.0, None, lo_open=False)
-        _num("p_a", self.p_a, 0.0, None)
-        _num("p_min", self.p_min, 0.0, None)
-        _num("k_F", self.k_F, None, None)
-        _num("c_F", self.c_F, 0.0, None, lo_open=False)
-        _num("stol", self.stol, 0.0, 1e-1)
-        _num("ftol", self.ftol, 0.0, 1e-3)
-        _num("utol", self.utol, 0.0, 1.0)
-        _num("max_substeps", self.max_substeps, 0.0, None)
+        check_range("n_e", self.n_e, 0.0, 1.0, lo_open=False, hi_open=True)
+        check_range("c_nb", self.c_nb, 0.0, 2.0, lo_open=True, hi_open=False)
+        check_range("n_p", self.n_p, -1.0, 1.0, lo_open=False, hi_open=False)
+        check_range("h0", self.h0, 0.0, math.inf, lo_open=True, hi_open=True)
+        check_range("c_h", self.c_h, 0.0, math.inf, lo_open=False, hi_open=True)
+        check_range("n_b", self.n_b, 0.0, math.inf, lo_open=False, hi_open=True)
+        check_range("A0", self.A0, 0.0, math.inf, lo_open=False, hi_open=True)
+        check_range("n_d", self.n_d, 0.0, math.inf, lo_open=False, hi_open=True)
+        check_range("z_max", self.z_max, 0.0, math.inf, lo_open=False, hi_open=True)
+        check_range("c_z", self.c_z, 0.0, math.inf, lo_open=False, hi_open=True)
+        check_range("p_a", self.p_a, 0.0, math.inf, lo_open=True, hi_open=True)
+        check_range("p_min", self.p_min, 0.0, math.inf, lo_open=True, hi_open=True)
+        check_range("k_F", self.k_F, -math.inf, math.inf, lo_open=True, hi_open=True)
+        check_range("c_F", self.c_F, 0.0, math.inf, lo_open=False, hi_open=True)
+        check_range("stol", self.stol, 0.0, 1e-1, lo_open=True, hi_open=True)
+        check_range("ftol", self.ftol, 0.0, 1e-3, lo_open=True, hi_open=True)
+        check_range("utol", self.utol, 0.0, 1.0, lo_open=True, hi_open=True)
+        check_range("max_substeps", self.max_substeps, 0.0, math.inf, lo_open=True,
+                    hi_open=True)
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got "
                              f"{self.integrator!r}")
@@ -171,10 +190,10 @@ class DafaliasManzari:
                                 ("cp_max_split", self.cp_max_split, 0, 20)):
             if not (isinstance(v, (int, np.integer)) and lo <= v <= hi):
                 raise ValueError(f"{name} = {v!r} must be an integer in [{lo}, {hi}]")
-        _num("cp_tol", self.cp_tol, 0.0, 1e-4)
-        _num("cp_etol", self.cp_etol, 0.0, None)
-        _num("cp_line", self.cp_line, 0.0, 1.0, lo_open=False, hi_open=False)
-        _num("cp_dp", self.cp_dp, 0.0, None)
+        check_range("cp_tol", self.cp_tol, 0.0, 1e-4, lo_open=True, hi_open=True)
+        check_range("cp_etol", self.cp_etol, 0.0, math.inf, lo_open=True, hi_open=True)
+        check_range("cp_line", self.cp_line, 0.0, 1.0, lo_open=False, hi_open=False)
+        check_range("cp_dp", self.cp_dp, 0.0, math.inf, lo_open=True, hi_open=True)
         if self.tangent not in ("continuum", "algorithmic"):
             raise ValueError(f"tangent must be 'continuum' or 'algorithmic', got "
                              f"{self.tangent!r}")
@@ -199,7 +218,8 @@ class DafaliasManzari:
                      (SK.Q_CPIT, self.cp_maxit), (SK.Q_CPSPLIT, self.cp_max_split),
                      (SK.Q_CPTOL, self.cp_tol), (SK.Q_CPMID, float(bool(self.cp_midpoint))),
                      (SK.Q_CPETOL, self.cp_etol), (SK.Q_CPLINE, self.cp_line),
-                     (SK.Q_CPDP, self.cp_dp)):
+                     (SK.Q_CPDP, self.cp_dp), (SK.Q_NE, self.n_e),
+                     (SK.Q_CNB, self.c_nb), (SK.Q_NP, self.n_p)):
             p[k] = v
         return p
 
@@ -248,7 +268,8 @@ class DafaliasManzari:
         sv[SK.T_AIN:SK.T_AIN + 6] = r
         nr = np.sqrt(np.sum(r[:3] ** 2) + 2 * np.sum(r[3:] ** 2))
         if nr > 0:
-            sv[SK.T_F:SK.T_F + 6] = _num("F0", F0, None, None) * r / nr
+            F0 = check_range("F0", F0, -math.inf, math.inf, lo_open=True, hi_open=True)
+            sv[SK.T_F:SK.T_F + 6] = F0 * r / nr
         return sig, sv
 
     def yield_value(self, stress, statev) -> np.ndarray:
@@ -318,10 +339,10 @@ def undrained_cyclic_triaxial(model, stress, statev, q_amp: float, n_cycles: int
     ``model.initial_state``); ``ru_limit`` in (0, 1); ``max_dstrain`` the largest axial
     strain increment of one load step (0, 0.1]; ``qtol`` the q tolerance relative to p0."""
     from .model import update
-    _num("q_amp", q_amp, 0.0, None)
-    _num("ru_limit", ru_limit, 0.0, 1.0)
-    _num("max_dstrain", max_dstrain, 0.0, 0.1, hi_open=False)
-    _num("qtol", qtol, 0.0, 1e-2)
+    check_range("q_amp", q_amp, 0.0, math.inf, lo_open=True, hi_open=True)
+    check_range("ru_limit", ru_limit, 0.0, 1.0, lo_open=True, hi_open=True)
+    check_range("max_dstrain", max_dstrain, 0.0, 0.1, lo_open=True, hi_open=False)
+    check_range("qtol", qtol, 0.0, 1e-2, lo_open=True, hi_open=True)
     for name, v in (("n_cycles", n_cycles), ("steps_per_quarter", steps_per_quarter)):
         if not (isinstance(v, (int, np.integer)) and v >= 1):
             raise ValueError(f"{name} = {v!r} must be an integer >= 1 (allowed range [1, inf))")

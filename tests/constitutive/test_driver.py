@@ -101,3 +101,81 @@ def test_driver_end_condition_on_stress_is_hit():
     assert r.status == 0
     assert r.q[-1] == pytest.approx(80e3, rel=1e-8)
     assert np.all(r.q[:-1] < 80e3)
+
+
+def _numba_and_python(monkeypatch, model, path, sig, sv, **kw):
+    from grainlaw.constitutive import driver
+    out = {}
+    for numba_loop in (True, False):
+        monkeypatch.setattr(driver, "NUMBA_LOOP", numba_loop)
+        out[numba_loop] = run_path(model, path, sig, sv, **kw)
+    return out[True], out[False]
+
+
+def _same_run(a, b, rtol=1e-9):
+    """The same rows within what 40-100 increments of the driver's tolerance (1e-10 of the
+    stress level) allow, and the same Newton work: the two loops solve the same iteration
+    with different 6 x 6 solvers (Gauss-Jordan and LAPACK), whose round-off may move a
+    residual across the tolerance (on the sand model's cutting plane one increment takes 5
+    iterations instead of 7, and the counts of the later ones shift by one increment)."""
+    assert (a.status, a.message) == (b.status, b.message)
+    assert a.stress.shape == b.stress.shape
+    assert abs(int(a.iterations.sum()) - int(b.iterations.sum())) <= 0.05 * b.iterations.sum()
+    scale = np.max(np.abs(b.stress))
+    assert np.max(np.abs(a.stress - b.stress)) <= rtol * scale
+    assert np.max(np.abs(a.strain - b.strain)) <= rtol * max(np.max(np.abs(b.strain)), 1e-3)
+
+
+def _state_models():
+    from grainlaw.constitutive import NorSand, SCASM
+    from grainlaw.constitutive.sand import TOYOURA
+    import dataclasses
+    return {"MCC": (make(MCC(1.2)), None, 0.8),
+            "S07-explicit": (make(SSurface(k=1.31, n=0.7, M_c=1.092, M_e=0.837)), "explicit", 0.8),
+            "sand": (TOYOURA, None, 0.8),
+            "sand-cutting-plane": (dataclasses.replace(TOYOURA, integrator="cutting_plane"),
+                                   None, 0.8),
+            "norsand": (NorSand(), None, 0.74),
+            "scasm": (SCASM(), None, 0.8)}
+
+
+@pytest.mark.parametrize("name", ["MCC", "S07-explicit", "sand", "sand-cutting-plane",
+                                  "norsand", "scasm"])
+def test_numba_loop_runs_the_python_iteration(monkeypatch, name):
+    """The Numba loop over a segment's increments (``_driver_kernels.drive``) is the
+    Python driver's Newton iteration: the same iterations per increment and the same
+    rows to round-off, drained, undrained, stress-driven and mixed with a cut last step."""
+    model, integ, e0 = _state_models()[name]
+    sig, sv = model.initial_state(p0=100e3, e0=e0)
+    for path in (P.triaxial_compression(100e3, strain=0.05), P.constant_volume(0.05),
+                 P.isotropic(150e3) + P.constant_p(150e3, strain=0.03)):
+        a, b = _numba_and_python(monkeypatch, model, path, sig, sv, integrator=integ,
+                                 n_steps=40)
+        assert a.status == 0, (name, a.message)
+        _same_run(a, b)
+
+
+def test_numba_loop_stops_as_the_python_driver(monkeypatch):
+    """A path the model cannot follow stops at the same increment with the same status
+    and message in both loops (stress control beyond the critical state), and the
+    isotropic tip of the n = 0.7 S surface (a singular control Jacobian, minimum-norm
+    steps, handed back to the Python driver) runs the same rows."""
+    m = make(MCC(1.2))
+    sig, sv = m.initial_state(p0=100e3, e0=0.8)
+    seg = P.Segment(3, strain_rate={"12": 0, "13": 0, "23": 0},
+                    stress={"11": 100e3, "22": 100e3, "33": 400e3},
+                    end=P.EndCondition("s33", 400e3))
+    a, b = _numba_and_python(monkeypatch, m, P.Path((seg,)), sig, sv, n_steps=100)
+    assert a.status == K.UNBOUNDED_STRAIN and len(a.p) < 101
+    _same_run(a, b)
+    m = make(SSurface(k=1.31, n=0.7, M_c=1.092, M_e=0.837))
+    sig, sv = m.initial_state(p0=100e3, e0=0.8)
+    path = P.isotropic(200e3) + P.isotropic(150e3) + P.constant_p(150e3, strain=0.05)
+    from grainlaw.constitutive import driver
+    handed, inc = [], driver._Runner.increment
+    monkeypatch.setattr(driver._Runner, "increment",
+                        lambda self, *a: handed.append(1) or inc(self, *a))
+    a, b = _numba_and_python(monkeypatch, m, path, sig, sv, n_steps=40)
+    assert a.status == 0
+    assert 0 < len(handed) - (len(b.p) - 1) < len(b.p) - 1    # some, not all, handed back
+    _same_run(a, b)
