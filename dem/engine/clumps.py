@@ -100,13 +100,6 @@ def quaternion_from_matrix(r) -> np.ndarray:
     return q if q[0] >= 0 else -q
 
 
-def quat_multiply(a, b) -> np.ndarray:
-    """Hamilton product a ⊗ b (rotation b first, then a)."""
-    w1, v1 = a[0], np.asarray(a[1:])
-    w2, v2 = b[0], np.asarray(b[1:])
-    return np.concatenate([[w1 * w2 - v1 @ v2], w1 * v2 + w2 * v1 + np.cross(v1, v2)])
-
-
 def random_quaternions(n: int, rng, dim: int = 3) -> np.ndarray:
     """n orientations uniform on SO(3) (Shoemake 1992, Graphics Gems III: uniform random
     rotations), or uniform angles about z in 2D."""
@@ -485,7 +478,7 @@ def split_spherical(clumps: Clumps):
     the centre of mass (``ClumpShape.spherical``) moves like a free sphere of the same radius
     and density — the same contacts, mass 4/3 π ρ r³ and moment 2/5 m r² (2D: π ρ r², ½ m r²),
     its orientation irrelevant — but as a clump costs two body loops per step on top of its
-    member (issue 12: 2.4× a sphere's step). ``Simulation`` runs such bodies as free spheres.
+    member. ``Simulation`` runs such bodies as free spheres.
 
     Returns (spheres, rest, sphere_index, rest_index): ``Particles`` at the members' world
     centres with the bodies' velocities and spins (None if there are none), the other clumps

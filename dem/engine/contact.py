@@ -263,10 +263,9 @@ def _law_constants(lp):
 
 # ---- one compilation of the pair loops per kind of law ----------------------------------
 # The law's switches are compile-time constants of each compilation (globals rebound by
-# ``threads.renamed``; Numba freezes globals). As run-time switches they were not unswitched
-# (LLVM leaves a loop this long alone), so the vector code computed every law's square roots
-# and divisions for every pair — Zen 2's divider is what the loop waits on: the linear
-# undamped loop does 3 of the 6 (serial step, N = 2000: 344–355 → 305–318 µs).
+# ``threads.renamed``; Numba freezes globals): LLVM does not unswitch run-time switches in a
+# loop this long, so the vector code would compute every law's square roots and divisions
+# for every pair, and the divider is what the loop waits on.
 LAW_KINDS = ("linear", "linear_per_radius", "hertz_mindlin")
 _HERTZ = False
 _PER_RADIUS = False
@@ -292,11 +291,9 @@ def law_kind(lp) -> tuple[int, bool, bool]:
 # ``reassoc`` lets LLVM vectorise the chunk sums (it may regroup them, and other sums of the
 # loop body, in a fixed order chosen at compile time): results stay bit-identical from run to
 # run and for any number of threads, and differ from strict left-to-right evaluation by
-# round-off only; ``contract`` lets it fuse multiplications and additions into FMAs (the
-# loop had none: 286–289 against 290–293 µs a step). Fusing the sums into the force loop
-# spares writing seven per-pair rows and reading them back in a second loop (N = 2000
-# microbenchmark: 147 against 153 µs for the two loops; a whole serial step 370–393
-# against 395–437 µs).
+# round-off only; ``contract`` lets it fuse multiplications and additions into FMAs. The
+# sums are fused into the force loop to spare writing seven per-pair rows and reading them
+# back in a second loop (figures: docs/performance.md, DEM throughput log).
 def _contact_forces(lp, dt, p0, p1, g, hs, o, out):
     """Forces of pairs p0..p1−1 and their chunk sums, branch-free so that LLVM vectorises
     the loop; compiled once per kind of law (``pair_loops``), and ``lp`` must be of that kind.

@@ -66,12 +66,21 @@ A_STIFF = 35           # 3 entries, (1/V) Σ kn n_a² l_a², Pa
 A_SLIP = 38            # contacts at the Coulomb limit (trial shear force above mu f_n)
 A_UNBAL = 39           # unbalanced-force ratio  mean|F_i| / mean|f_c|
 A_MAXD2_2 = 40         # second-largest |u|² of the non-affine displacements since the build
+# locality of the particle order (``Simulation`` reorders the rows along a Morton curve):
+A_ORDER_FAR = 41       # fraction of the listed pairs with |i − j| > S_REORDER_WINDOW, last build
+A_ORDER_BASE = 42      # that fraction at the first build after the last reorder, or after
+                       # reordering was switched on (−1: to be measured at the next build)
+A_NREORDER = 43        # reorders so far
 
 A_SIZE = 48
 
 # ---- servo parameter slots (float64 vector ``spar``) -------------------------------------
 S_GAIN, S_MAXRATE, S_SMOOTH, S_CONSTP, S_PTARGET = range(5)
 S_STOPMODE, S_STOPA, S_STOPB, S_STOPVAL, S_STOPDIR, S_TOLP, S_TOLUNB = range(5, 12)
+# reordering: the order has decayed when A_ORDER_FAR > min(S_REORDER_FACTOR · A_ORDER_BASE
+# + S_REORDER_MARGIN, S_REORDER_FAR_MAX) (factor 0: never reorder); "far" is |i − j| >
+# S_REORDER_WINDOW rows
+S_REORDER_FACTOR, S_REORDER_MARGIN, S_REORDER_WINDOW, S_REORDER_FAR_MAX = 12, 13, 14, 15
 S_SIZE = 16
 
 # component control modes (``mode`` 3×3 int array)
@@ -95,6 +104,8 @@ class StepStatus(IntEnum):
     PAIR_CAPACITY = 1   #: the pair arrays are too small: grow them and call again
     STOPPED = 2         #: the stop condition (``until``) was met
     NON_FINITE = 3      #: the state became non-finite; the step is not taken further
+    REORDER = 4         #: a list rebuild is due and the particle order has decayed: reorder
+                        #: the rows (``Simulation``) and call again; the step is not taken
 
 
 # plain ints for the kernels (Numba freezes globals; an IntEnum works too, ints are simplest)
@@ -102,3 +113,4 @@ ST_DONE = int(StepStatus.DONE)
 ST_PAIR_CAPACITY = int(StepStatus.PAIR_CAPACITY)
 ST_STOPPED = int(StepStatus.STOPPED)
 ST_NON_FINITE = int(StepStatus.NON_FINITE)
+ST_REORDER = int(StepStatus.REORDER)

@@ -95,11 +95,11 @@ def _search_bins(b_lo, b_hi, nb, dim, rows, cnt, members, xs, gs, h, skin, raw, 
 
     A bin's neighbours are taken a *row* at a time: along the last binned axis the bins
     b − 1, b, b + 1 are contiguous in the bin-ordered candidates, so a row is one range (two
-    where it wraps round the cell) instead of three short loops — a fifth less time for the
-    search of 2000 spheres (629 → 496 µs). ``rows`` holds the (plane) offsets of the half
-    shell's rows (``half_shell_rows``); rows[0] = (0, 0) is the bin's own row, searched
-    from the bin itself forwards. (Bins of half a cut-off, searched two out, hold half the
-    candidates but took 1464 µs: the loop set-up per row and bin outweighs them.)"""
+    where it wraps round the cell) instead of three short loops, which spares the loop
+    set-up per bin (finer bins searched two out would hold fewer candidates but pay more
+    set-ups; docs/performance.md has the figures). ``rows`` holds the (plane) offsets of the
+    half shell's rows (``half_shell_rows``); rows[0] = (0, 0) is the bin's own row, searched
+    from the bin itself forwards."""
     found = 0
     if dim == 3:
         n0, n1, nr = nb[0], nb[1], nb[2]
@@ -262,8 +262,7 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
             nb[a] = 3
     nbins = nb[0] * nb[1] * nb[2]
     bin_of = np.empty(n, np.int64)
-    cnt = np.zeros(nbins + 1, np.int64)
-    for i in range(n):
+    for i in prange(n):
         bi = 0
         for a in range(3):
             s = hinv[a, 0] * pdat[i, 0] + hinv[a, 1] * pdat[i, 1] + hinv[a, 2] * pdat[i, 2]
@@ -274,7 +273,11 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
                 b = nb[a] - 1
             bi = bi * nb[a] + b
         bin_of[i] = bi
-        cnt[bi + 1] += 1
+    # members[cnt[b]:cnt[b+1]]: the particles of bin b, in index order (a counting sort:
+    # two sequential passes, cheaper than any parallel split of them)
+    cnt = np.zeros(nbins + 1, np.int64)
+    for i in range(n):
+        cnt[bin_of[i] + 1] += 1
     for b in range(nbins):
         cnt[b + 1] += cnt[b]
     fill = cnt[:-1].copy()
@@ -286,7 +289,7 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
     # streams instead of gathering particle rows
     xs = np.empty((n, 4))
     gs = np.empty(n, np.int64)
-    for m in range(n):
+    for m in prange(n):
         i = members[m]
         xs[m, 0] = pdat[i, 0]
         xs[m, 1] = pdat[i, 1]
@@ -331,7 +334,8 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
         for c in range(1, nch):
             seg[c] = total
             found[c] = 0
-    # stable counting sort by i (the order within one i is that of discovery)
+    # stable counting sort by i (the order within one i is that of discovery): serial, as
+    # the two-pass parallel sort tried cost more than it saved (docs/performance.md)
     for k in range(n + 1):
         new_off[k] = 0
     for c in range(nch):
@@ -361,24 +365,17 @@ build_pairs_parallel = njit(parallel=True, cache=True, error_model="numpy")(
 
 
 @njit(cache=True, error_model="numpy")
-def _csr_offsets(rows, col, count, n, off):
-    """CSR offsets of the first ``count`` rows keyed by rows[:, col] in [0, n):
-    off[k] .. off[k+1] is where key k's rows go in a stable counting sort."""
-    for k in range(n + 1):
-        off[k] = 0
-    for q in range(count):
-        off[rows[q, col] + 1] += 1
-    for k in range(n):
-        off[k + 1] += off[k]
-
-
-@njit(cache=True, error_model="numpy")
 def build_adjacency(pair_ij, npairs, n, adj_off, adj):
     """CSR list of the pairs in which each particle is the second member j.
 
     (The pairs in which it is i are contiguous already: pair_off[i] .. pair_off[i+1].)
     """
-    _csr_offsets(pair_ij, 1, npairs, n, adj_off)
+    for k in range(n + 1):
+        adj_off[k] = 0
+    for q in range(npairs):
+        adj_off[pair_ij[q, 1] + 1] += 1
+    for k in range(n):
+        adj_off[k + 1] += adj_off[k]
     fill = adj_off[:-1].copy()
     for p in range(npairs):
         j = pair_ij[p, 1]
@@ -391,4 +388,24 @@ def spatial_order(positions: np.ndarray, cell: np.ndarray, nbins: int = 16) -> n
     s = np.linalg.solve(cell, positions.T).T % 1.0
     b = np.minimum((s * nbins).astype(np.int64), nbins - 1)
     key = (b[:, 0] * nbins + b[:, 1]) * nbins + b[:, 2]
+    return np.argsort(key, kind="stable")
+
+
+MORTON_BITS = {3: 10, 2: 16}   # bits per axis of the Morton key (2^30 and 2^32 cells)
+
+
+def morton_order(positions: np.ndarray, cell: np.ndarray, dim: int = 3) -> np.ndarray:
+    """Permutation that sorts particles along a Morton (Z-order) curve of their fractional
+    coordinates s = H⁻¹x mod 1: particles close in the cell get close indices at every
+    scale, in any cell shape (the curve lives in the fractional cube). Ties keep their
+    index order, so the result is a function of the positions and the cell only."""
+    if dim not in MORTON_BITS:
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+    bits = MORTON_BITS[dim]
+    s = np.linalg.solve(cell, positions.T).T % 1.0
+    q = np.minimum((s[:, :dim] * (1 << bits)).astype(np.uint64), (1 << bits) - 1)
+    key = np.zeros(len(positions), np.uint64)
+    for b in range(bits):
+        for a in range(dim):
+            key |= ((q[:, a] >> np.uint64(b)) & np.uint64(1)) << np.uint64(dim * b + dim - 1 - a)
     return np.argsort(key, kind="stable")

@@ -9,6 +9,7 @@ among the free normal ones multiplicatively, so the volume is constant to round-
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 
 import numpy as np
@@ -19,6 +20,28 @@ from .layout import (A_STRESS, A_STIFF, A_UNBAL, A_NC, S_GAIN, S_MAXRATE, S_SMOO
                      S_PTARGET, S_STOPMODE, S_STOPA, S_STOPB, S_STOPVAL, S_STOPDIR, S_TOLP,
                      S_TOLUNB, MODE_RATE, MODE_STRESS, MODE_VOLUME, STOP_NONE,
                      STOP_NORMAL_STRAIN, STOP_SHEAR_STRAIN)
+
+
+@dataclass(frozen=True)
+class ServoSettings:
+    """Stress servo of the cell (compare Yade's PeriTriaxController).
+
+    Each step a stress-controlled normal component moves at strain rate
+    gain · (σ − σ*) / (K dt), with K = (1/V) Σ kn n_a² l_a² the current contact stiffness
+    of the packing along that axis, capped at ``max_rate`` (1/s) and optionally smoothed
+    (new = smoothing · old + (1 − smoothing) · servo).
+    """
+    gain: float = 0.05
+    max_rate: float = 10.0
+    smoothing: float = 0.0
+
+    def __post_init__(self):
+        if not (0 < self.gain <= 1):
+            raise ValueError(f"servo gain must be in (0, 1], got {self.gain!r}")
+        if not (self.max_rate > 0 and math.isfinite(self.max_rate)):
+            raise ValueError(f"servo max_rate must be finite and > 0 1/s, got {self.max_rate!r}")
+        if not (0 <= self.smoothing < 1):
+            raise ValueError(f"servo smoothing must be in [0, 1), got {self.smoothing!r}")
 
 
 @njit(cache=True, error_model="numpy")

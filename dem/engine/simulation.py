@@ -1,4 +1,10 @@
-"""Python-level simulation object: set-up checks, control, running, checkpoints.
+"""Python-level simulation object: set-up checks, control, running.
+
+``Simulation`` is put together from three parts: this module (construction and its checks,
+control of the cell, ``run`` with the choice of compilation and the reordering of rows),
+``dem.engine.measures`` (``Measures``: the read-only observations — stress, strain,
+coordination, energy, contacts ...) and ``dem.engine.checkpoint`` (``Checkpoints``: save and
+load). ``ServoSettings`` lives with the servo in ``dem.engine.servo``.
 
 Conventions
 -----------
@@ -13,12 +19,8 @@ Conventions
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, asdict
-import json
 import math
 import time as _time
-from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import numba
@@ -27,16 +29,16 @@ from . import layout as K
 from . import step as _step
 from . import threads as _threads
 from .bodies import Particles
-from .clumps import Clumps, body_arrays, rotation_matrix, split_spherical
-from .cell import validate as _validate_cell, volume as _volume, log_strain, engineering_strain
+from .checkpoint import Checkpoints
+from .clumps import Clumps, body_arrays, split_spherical
+from .cell import validate as _validate_cell, volume as _volume
 from .contact import ContactLaw, law_kind
 from .layout import (LAW_ZETA_N, LAW_ZETA_T, G_ROWS, PCOLS, PR, PV, PM, PW, PI,
                      StepStatus)
-from .pairs import spatial_order
+from .measures import Measures
+from .pairs import morton_order, spatial_order
+from .servo import ServoSettings
 from .state import EngineState
-
-if TYPE_CHECKING:  # the snapshot type lives with the microstructure measures
-    from ..micro.network import ContactNetwork
 
 from grainlaw.constitutive.paths import COMPONENT_INDEX as COMPONENTS, COMPONENTS_2D  # noqa: E402
 # Stability limit as a fraction of the critical step min √(m/k): a particle in a dense
@@ -59,28 +61,19 @@ RETIME_STEPS = 10_000
 RETIME_SAMPLE = 200
 SWITCH_GAIN = 0.9
 MIN_TIMED_STEPS = 50
-
-
-@dataclass(frozen=True)
-class ServoSettings:
-    """Stress servo of the cell (compare Yade's PeriTriaxController).
-
-    Each step a stress-controlled normal component moves at strain rate
-    gain · (σ − σ*) / (K dt), with K = (1/V) Σ kn n_a² l_a² the current contact stiffness
-    of the packing along that axis, capped at ``max_rate`` (1/s) and optionally smoothed
-    (new = smoothing · old + (1 − smoothing) · servo).
-    """
-    gain: float = 0.05
-    max_rate: float = 10.0
-    smoothing: float = 0.0
-
-    def __post_init__(self):
-        if not (0 < self.gain <= 1):
-            raise ValueError(f"servo gain must be in (0, 1], got {self.gain!r}")
-        if not (self.max_rate > 0 and math.isfinite(self.max_rate)):
-            raise ValueError(f"servo max_rate must be finite and > 0 1/s, got {self.max_rate!r}")
-        if not (0 <= self.smoothing < 1):
-            raise ValueError(f"servo smoothing must be in [0, 1), got {self.smoothing!r}")
+# reordering along a Morton curve (``reorder``): the auto mode reorders packings of at
+# least REORDER_MIN_PARTICLES spheres, whose rows no longer fit a core's caches (below it
+# the rows of all particles stay cached whatever their order); the order has decayed when
+# the fraction of pairs more than REORDER_WINDOW rows apart (96 kB of particle rows) exceeds
+# REORDER_FACTOR × its value at the first build after the last reorder (or after reordering
+# was switched on) + REORDER_MARGIN, or REORDER_FAR_MAX whatever the baseline (an order far
+# from local from the start, e.g. ``sort=False`` on generated positions: 0.94 for a random
+# order of 32,000 spheres, 0.11 along the curve, 0.24 in the construction's bin order)
+REORDER_MIN_PARTICLES = 4000
+REORDER_WINDOW = 1024
+REORDER_FACTOR = 1.5
+REORDER_MARGIN = 0.05
+REORDER_FAR_MAX = 0.5
 
 
 def critical_time_step(particles: Particles, law: ContactLaw) -> float:
@@ -115,7 +108,7 @@ def clump_critical_time_step(clumps: Clumps, law: ContactLaw) -> float:
     return t * min(1.0, 2.0 * (math.sqrt(1.0 + zeta * zeta) - zeta))
 
 
-class Simulation:
+class Simulation(Measures, Checkpoints):
     """A DEM packing in a deformable periodic cell.
 
     Parameters
@@ -138,12 +131,21 @@ class Simulation:
     kernel : "auto" (parallel when it pays: ≥ PARALLEL_MIN_PARTICLES particles, more than
         one thread and a fast threading layer, see ``dem.engine.threads``), "serial" or
         "parallel" (forced; both give bit-identical results)
+    reorder : "auto" (on for ≥ REORDER_MIN_PARTICLES spheres without clumps), True or
+        False. On, the engine renumbers its rows along a Morton curve of the fractional
+        coordinates at a neighbour-list build where the order has decayed since the first
+        build (or is far from local in any case; ``REORDER_*``), carrying every
+        per-particle array and the contact history. Every accessor (positions, velocities, radius, contacts, checkpoints) keeps
+        the simulation's particle order (``order``); the dynamics equal those without
+        reordering to round-off (sums run in another order), not bit for bit. Packings with
+        clumps are not reordered (True is refused for them).
     """
 
     def __init__(self, particles: Particles | None, cell, law: ContactLaw | None = None, *,
                  clumps: Clumps | None = None, local_damping: float = 0.0, dt: float | None = None, safety: float = 0.25,
                  skin: float | None = None, threads: int | None = None,
-                 servo: ServoSettings | None = None, sort: bool = True, kernel: str = "auto"):
+                 servo: ServoSettings | None = None, sort: bool = True, kernel: str = "auto",
+                 reorder: bool | str = "auto"):
         law = law or ContactLaw()
         if clumps is not None and not isinstance(clumps, Clumps):
             raise TypeError("clumps must be a dem.engine.clumps.Clumps")
@@ -199,6 +201,8 @@ class Simulation:
         if kernel not in ("auto", "serial", "parallel"):
             raise ValueError(f"kernel must be 'auto', 'serial' or 'parallel', got {kernel!r}")
         self.kernel_choice = kernel
+        if reorder not in ("auto", True, False):
+            raise ValueError(f"reorder must be 'auto', True or False, got {reorder!r}")
         self.threads = threads
         if threads is not None:
             if not (1 <= threads <= numba.config.NUMBA_NUM_THREADS):
@@ -238,6 +242,11 @@ class Simulation:
         self.state = EngineState.new(pdat, inv, h, _volume(h, dim),
                                      capacity=max(64, 6 * pdat.shape[0]), bodies=bodies)
         self._set_servo_params()
+        #: engine row r holds particle ``rows_to_particles[r]`` of the simulation's order
+        #: (None until the first reorder: the identity)
+        self.rows_to_particles = None
+        self.set_reorder(clumps is None and n >= REORDER_MIN_PARTICLES
+                         if reorder == "auto" else reorder)
         self.wall_time = 0.0
         self._init_runtime()
 
@@ -410,8 +419,9 @@ class Simulation:
                     nstep = 1
                 kernel = self._kernel(kind, nthreads, lp)
                 tk = _time.perf_counter()
-                code = kernel(nstep, self.dim, self.dt, self.skin, self.local_damping,
-                              frictional or release, lp, self._scratch_g, *a.arrays())
+                cfg = _step.StepConfig.of(self.dim, self.dt, self.skin, self.local_damping,
+                                          frictional or release, lp)
+                code = kernel(nstep, cfg, self._scratch_g, a.as_kernel_tuple())
                 tk = _time.perf_counter() - tk
                 self.kernel_calls += 1
                 ran = int(a.acc[K.A_STEP]) - before
@@ -430,6 +440,9 @@ class Simulation:
                         bar.update(ran)
                 if code == StepStatus.PAIR_CAPACITY:
                     a.grow(int(a.acc[K.A_REBUILD]))
+                    continue
+                if code == StepStatus.REORDER:
+                    self._reorder()
                     continue
                 if code == StepStatus.NON_FINITE:
                     raise FloatingPointError(
@@ -463,7 +476,7 @@ class Simulation:
         Both give bit-identical results, so switching is free; it is what keeps a parallel
         run from crawling when other processes take the cores (seen: 40× slower than serial
         with omp on a busy 2-core machine)."""
-        nthreads = self.threads or numba.get_num_threads()
+        nthreads = self._caller_threads()
         if self.kernel_choice != "auto":
             return self.kernel_choice, (nthreads if self.kernel_choice == "parallel" else 1)
         if not self._shares_threads(nthreads):
@@ -482,6 +495,16 @@ class Simulation:
             self._retiming = True
         return best, (nthreads if best == "parallel" else 1)
 
+    def _caller_threads(self) -> int:
+        """The threads the caller gave this run: ``threads``, else Numba's count as it was
+        when ``run`` began. Not Numba's count now: ``_kernel`` sets it to one for the
+        one-thread steps, and reading that back would keep the rest of the call on one
+        thread (and on a second compilation) after the first re-timing."""
+        if self.threads:
+            return self.threads
+        return (self._numba_threads if self._numba_threads is not None
+                else numba.get_num_threads())
+
     def _shares_threads(self, nthreads: int) -> bool:
         """Auto mode may share the steps between threads: ≥ PARALLEL_MIN_PARTICLES
         particles, more than one thread, a threading layer whose launches are cheap."""
@@ -495,7 +518,7 @@ class Simulation:
         # one compilation instead of two
         compiled_parallel = kind == "parallel" or (
             self.kernel_choice == "auto"
-            and self._shares_threads(self.threads or numba.get_num_threads()))
+            and self._shares_threads(self._caller_threads()))
         if compiled_parallel and numba.get_num_threads() != nthreads:
             if self._numba_threads is None:
                 self._numba_threads = numba.get_num_threads()
@@ -503,6 +526,67 @@ class Simulation:
         self._last_kernel = (kind, nthreads)
         self._compiled = "parallel" if compiled_parallel else "serial"
         return _step.kernel(compiled_parallel, lp, bodies=self.state.bdat.shape[0] > 0)
+
+    def _reorder(self) -> None:
+        """Renumber the engine's rows along a Morton curve (``pairs.morton_order``),
+        carrying the per-particle arrays and the pair list with its history, re-indexed
+        (a pair whose rows swap is stored the other way round: image 26 − k, its history
+        and forces, which belong to j, negated, its torques exchanged) and re-sorted by i;
+        the rebuild the kernel was about to run then carries the history over."""
+        a = self.state
+        if a.bdat.shape[0]:
+            raise RuntimeError("packings with clumps are not reordered")
+        n = a.pdat.shape[0]
+        new = morton_order(a.pdat[:, 0:3], a.h, self.dim)   # new row r is old row new[r]
+        rank = np.empty(n, np.int64)
+        rank[new] = np.arange(n)
+        for name in ("pdat", "inv", "frc", "disp"):
+            setattr(a, name, np.ascontiguousarray(getattr(a, name)[new]))
+        k = a.npairs
+        i = rank[a.pij[:k, 0]]
+        j = rank[a.pij[:k, 1]]
+        img = a.pij[:k, 2].astype(np.int64)
+        sw = i > j
+        i, j = np.where(sw, j, i), np.where(sw, i, j)
+        img = np.where(sw, 26 - img, img)
+        hs = a.hs[:, :k].copy()
+        hs[:, sw] = -hs[:, sw]
+        o = a.o[:, :k].copy()
+        o[0:3, sw] = -o[0:3, sw]
+        o[3:6, sw], o[6:9, sw] = o[6:9, sw].copy(), o[3:6, sw].copy()
+        by_i = np.argsort(i, kind="stable")
+        a.pij[:k, 0] = i[by_i]
+        a.pij[:k, 1] = j[by_i]
+        a.pij[:k, 2] = img[by_i]
+        a.hs[:, :k] = hs[:, by_i]
+        a.o[:, :k] = o[:, by_i]
+        a.pair_off[0] = 0
+        np.cumsum(np.bincount(i, minlength=n), out=a.pair_off[1:])
+        pub = np.arange(n) if self.rows_to_particles is None else self.rows_to_particles
+        self.rows_to_particles = pub[new]
+        a.acc[K.A_NREORDER] += 1.0
+        a.acc[K.A_ORDER_BASE] = -1.0
+        a.acc[K.A_REBUILD] = 1.0
+
+    def set_reorder(self, on: bool) -> None:
+        """Reorder the engine's rows from now on (``Simulation(reorder=...)``), or stop; the
+        setting is kept in checkpoints. Refused (ValueError) for packings with clumps."""
+        if on not in (True, False):
+            raise ValueError(f"reorder must be True or False, got {on!r}")
+        if on and self.state.bdat.shape[0]:
+            raise ValueError("reorder=True needs a packing without clumps (their member rows "
+                             "are not reordered); use 'auto' or False")
+        sp = self.state.spar
+        sp[K.S_REORDER_FACTOR] = REORDER_FACTOR if on else 0.0
+        sp[K.S_REORDER_MARGIN] = REORDER_MARGIN
+        sp[K.S_REORDER_WINDOW] = REORDER_WINDOW
+        sp[K.S_REORDER_FAR_MAX] = REORDER_FAR_MAX
+        self.state.acc[K.A_ORDER_BASE] = -1.0     # the baseline: the next build's order
+
+    @property
+    def reorders(self) -> int:
+        """How often the engine's rows have been renumbered (``reorder``)."""
+        return int(self.state.acc[K.A_NREORDER])
 
     def threading(self) -> dict:
         """How the last ``run`` stepped: kernel ("parallel"/"serial"), threads, the
@@ -598,280 +682,10 @@ class Simulation:
     def set_friction(self, mu: float):
         self.law = self.law.with_friction(mu)
 
-    # ------------------------------------------------------------------ measures
-    @property
-    def n(self) -> int:
-        """Spheres in the engine: free spheres plus clump members."""
-        return self.state.pdat.shape[0]
-
-    @property
-    def n_bodies(self) -> int:
-        """Rigid bodies: free spheres plus clumps."""
-        return self.particles.n + self.state.bdat.shape[0]
-
-    @property
-    def solid_volume(self) -> float:
-        """Spheres plus the clumps' union volumes, m³ (2D: area × 1 m)."""
-        v = self.particles.solid_volume
-        return v + (self.clumps.solid_volume if self.clumps is not None else 0.0)
-
-    def body_state(self) -> dict:
-        """Clump bodies: centre (nb, 3) m, fluctuating velocity m/s, orientation (w, x, y, z),
-        world angular velocity rad/s, world angular momentum kg m²/s, mass kg, principal
-        moments kg m²."""
-        from .layout import BX, BV, BM, BQ, BL, BI, BW
-        b = self.state.bdat
-        lw = np.array([rotation_matrix(b[k, BQ:BQ + 4]) @ b[k, BL:BL + 3]
-                       for k in range(b.shape[0])]).reshape(-1, 3)
-        return {"positions": b[:, BX:BX + 3].copy(), "velocities": b[:, BV:BV + 3].copy(),
-                "orientations": b[:, BQ:BQ + 4].copy(),
-                "angular_velocities": b[:, BW:BW + 3].copy(), "angular_momentum": lw,
-                "mass": b[:, BM].copy(), "inertia": b[:, BI:BI + 3].copy()}
-
     @property
     def dt_stable(self) -> float:
         """Largest accepted time step, s: ``STABLE_FRACTION`` × ``dt_critical``."""
         return STABLE_FRACTION * self.dt_critical
-
-    @property
-    def step(self) -> int:
-        return int(self.state.acc[K.A_STEP])
-
-    @property
-    def time(self) -> float:
-        return float(self.state.acc[K.A_TIME])
-
-    @property
-    def cell(self) -> np.ndarray:
-        return self.state.h.copy()
-
-    @property
-    def volume(self) -> float:
-        return float(self.state.acc[K.A_VOL])
-
-    @property
-    def positions(self) -> np.ndarray:
-        return self.state.pdat[:, 0:3].copy()
-
-    @property
-    def velocities(self) -> np.ndarray:
-        """Fluctuating velocities (about the affine field), m/s."""
-        return self.state.pdat[:, PV:PV + 3].copy()
-
-    @property
-    def angular_velocities(self) -> np.ndarray:
-        return self.state.pdat[:, PW:PW + 3].copy()
-
-    @property
-    def radius(self) -> np.ndarray:
-        return self.state.pdat[:, PR].copy()
-
-    @property
-    def velocity_gradient(self) -> np.ndarray:
-        return self.state.lgrad.copy()
-
-    @property
-    def stress(self) -> np.ndarray:
-        """Love–Weber contact stress of the last step, Pa, compression positive."""
-        return self.state.acc[K.A_STRESS:K.A_STRESS + 9].reshape(3, 3).copy()
-
-    def kinetic_stress(self) -> np.ndarray:
-        """(1/V) Σ m v'⊗v' of the fluctuating velocities, Pa (add it for the total stress);
-        clumps count with their centre velocities (their members carry the body mass)."""
-        from .layout import BV, BM
-        p = self.state.pdat[:self.particles.n]
-        v = p[:, PV:PV + 3]
-        b = self.state.bdat
-        vb = b[:, BV:BV + 3]
-        return ((p[:, PM, None] * v).T @ v + (b[:, BM, None] * vb).T @ vb) / self.volume
-
-    def strain(self, kind: str = "log") -> np.ndarray:
-        """Cell strain since ``mark_reference`` (compression positive): "log" or "engineering"."""
-        f = {"log": log_strain, "engineering": engineering_strain}.get(kind)
-        if f is None:
-            raise ValueError(f"strain kind must be 'log' or 'engineering', got {kind!r}")
-        return f(self.state.h, self.state.hstart)
-
-    def shear_strain(self, name: str = "13") -> float:
-        """Engineering shear strain γ_ab = −F[a, b] (compression-positive convention)."""
-        ia, ib = self._component(name)
-        f = self.state.h @ np.linalg.inv(self.state.hstart)
-        return float(-(f[ia, ib] + f[ib, ia]))
-
-    @property
-    def porosity(self) -> float:
-        return 1.0 - self.solid_volume / self.volume
-
-    @property
-    def void_ratio(self) -> float:
-        return self.volume / self.solid_volume - 1.0
-
-    def coordination(self) -> dict:
-        """Z = 2C/N, mechanical Zm = (2C − N1)/(N − N0 − N1) (Thornton 2000), contacts C,
-        rattlers N0 + N1, and the contacts sliding at the Coulomb limit in the last step
-        (the engine's count: trial shear force above μ f_n).
-
-        These count the engine's spheres: with clumps, N is the member spheres and C the
-        member–member contacts. The body-level counts — what seed 002 (and any DEM paper
-        on clumps) calls the coordination number — are ``Z_bodies`` = 2 C_b / N_b,
-        ``Zm_bodies``, ``body_contacts`` C_b (all member contacts of one pair of bodies are
-        one contact) and ``body_rattlers``, N_b = ``n_bodies`` (free spheres + clumps). For
-        a packing of spheres only they equal Z, Zm, contacts and rattlers."""
-        from ..micro.forces import contact_counts, mechanical_coordination_number
-        ci, cj = self.contact_pairs()
-        deg = contact_counts(ci, cj, self.n)
-        c = len(ci)
-        zm = mechanical_coordination_number(ci, cj, self.n, method="thornton")
-        out = {"Z": 2 * c / self.n,
-               "Zm": zm if math.isfinite(zm) else 0.0,   # a gas: no load-bearing particles
-               "contacts": c, "rattlers": int(np.sum(deg <= 1)),
-               "sliding": int(self.state.acc[K.A_SLIP])}
-        if self.clumps is None:
-            out.update(Z_bodies=out["Z"], Zm_bodies=out["Zm"], body_contacts=c,
-                       body_rattlers=out["rattlers"])
-            return out
-        # body index of each engine row (grp is the body's first row: non-decreasing)
-        _, body = np.unique(self.state.grp, return_inverse=True)
-        nb = self.n_bodies
-        bi, bj = body[ci], body[cj]
-        key = np.unique(np.minimum(bi, bj) * nb + np.maximum(bi, bj))
-        bi, bj = key // nb, key % nb
-        zb = mechanical_coordination_number(bi, bj, nb, method="thornton")
-        out.update(Z_bodies=2 * len(key) / nb, Zm_bodies=zb if math.isfinite(zb) else 0.0,
-                   body_contacts=len(key),
-                   body_rattlers=int(np.sum(contact_counts(bi, bj, nb) <= 1)))
-        return out
-
-    @property
-    def unbalanced_force(self) -> float:
-        """mean |net force on a particle| / mean |contact force| of the last step."""
-        return float(self.state.acc[K.A_UNBAL])
-
-    def energy(self) -> dict:
-        """Energy audit, J (2D: J per metre of thickness).
-
-        balance = kinetic + elastic + dissipated − boundary_work − (initial total); it
-        should stay a small fraction of the boundary work.
-        """
-        acc = self.state.acc
-        e = {"kinetic_translational": acc[K.A_KE_T], "kinetic_rotational": acc[K.A_KE_R],
-             "elastic": acc[K.A_E_EL], "friction": acc[K.A_D_FRIC],
-             "viscous": acc[K.A_D_VISC], "local_damping": acc[K.A_D_DAMP],
-             "boundary_work": acc[K.A_W]}
-        e = {k: float(v) for k, v in e.items()}
-        e["total"] = (e["kinetic_translational"] + e["kinetic_rotational"] + e["elastic"]
-                      + e["friction"] + e["viscous"] + e["local_damping"] - e["boundary_work"])
-        return e
-
-    def _touching(self):
-        a = self.state
-        npairs = int(a.acc[K.A_NPAIRS])
-        # the kernel zeroes the force of a separated pair
-        return np.any(a.o[:3, :npairs] != 0, axis=0)
-
-    def contact_pairs(self) -> tuple[np.ndarray, np.ndarray]:
-        """(i, j) of the force-carrying contacts of the last step — the pairs ``contacts``
-        lists, without forming their geometry and forces (what the coordination numbers
-        need, at every record of a test)."""
-        pij = self.state.pij
-        t = self._touching()
-        n = len(t)
-        return pij[:n, 0][t].astype(np.int64), pij[:n, 1][t].astype(np.int64)
-
-    def contacts(self) -> ContactNetwork:
-        """Snapshot of the force-carrying contacts (overlapping pairs) of the last step."""
-        from ..micro.network import ContactNetwork
-        a = self.state
-        npairs = int(a.acc[K.A_NPAIRS])
-        pij = a.pij[:npairs]
-        out = a.o[:, :npairs].T
-        h = a.h
-        pdat = a.pdat
-        # forces belong to the step's start positions; the branch vectors are taken from
-        # the current (one step later) positions, a relative difference of order v dt / r
-        k = pij[:, 2].astype(np.int64)
-        kv = np.stack([k // 9 - 1, (k // 3) % 3 - 1, k % 3 - 1], axis=1)
-        l = pdat[pij[:, 1], 0:3] - pdat[pij[:, 0], 0:3] + kv @ h.T
-        d = np.linalg.norm(l, axis=1)
-        touching = self._touching()
-        l = l[touching]
-        nrm = l / d[touching, None]
-        f = out[touching, :3]
-        fn = np.einsum("ij,ij->i", f, nrm)
-        ft = f - fn[:, None] * nrm
-        return ContactNetwork(dim=self.dim, i=pij[touching, 0].astype(np.int64),
-                              j=pij[touching, 1].astype(np.int64), normal=nrm, branch=l, fn=fn,
-                              ft=ft, mu=self.law.mu, radius=pdat[:, PR].copy(),
-                              positions=pdat[:, 0:3].copy(), cell=h.copy(), stress=self.stress,
-                              strain=self.strain(), meta={"step": self.step, "time": self.time})
-
-    # ------------------------------------------------------------------ checkpoints
-    def save_checkpoint(self, path) -> Path:
-        """Whole state (bodies, pairs with their tangential history, cell, servo, energy
-        accumulators, time) to one .npz; ``load_checkpoint`` continues bit-identically."""
-        path = Path(path)
-        meta = {"dim": self.dim, "dt": self.dt, "dt_critical": self.dt_critical, "skin": self.skin,
-                "local_damping": self.local_damping, "threads": self.threads,
-                "kernel": self.kernel_choice, "threading": self.threading(),
-                "servo": asdict(self.servo), "law": self.law.to_dict(),
-                "wall_time": self.wall_time}
-        p = self.particles
-        tmp = path.with_name(path.name + ".tmp.npz")
-        extra = {}
-        if self.clumps is not None:
-            extra = dict(self.clumps.to_arrays(), c_order=self.body_order)
-        if len(self.clump_spheres):
-            extra["c_spheres"] = self.clump_spheres
-        np.savez(tmp, meta=json.dumps(meta), p_positions=p.positions, p_radius=p.radius,
-                 p_density=p.density, p_vel=p.velocities, p_ang=p.angular_velocities,
-                 p_order=self.order, **extra, **self.state.as_dict())
-        tmp.replace(path)  # atomic: a crash never leaves a half-written checkpoint
-        return path
-
-    @classmethod
-    def load_checkpoint(cls, path, law: ContactLaw | None = None) -> "Simulation":
-        """Restore a checkpoint. ``law`` must be the ContactLaw it was saved with (its
-        packed form is checked); by default a law is rebuilt from the packed parameters."""
-        with np.load(path, allow_pickle=False) as d:
-            meta = json.loads(str(d["meta"]))
-            parts = Particles(meta["dim"], d["p_positions"], d["p_radius"], d["p_density"],
-                              d["p_vel"], d["p_ang"])
-            arrays = {k: d[k].copy() for k in d.files
-                      if k != "meta" and not k.startswith(("p_", "c_"))}
-            order = d["p_order"].copy() if "p_order" in d.files else np.arange(len(d["p_radius"]))
-            clumps = Clumps.from_arrays(d) if "c_shape" in d.files else None
-            body_order = d["c_order"].copy() if clumps is not None else None
-            clump_spheres = (d["c_spheres"].copy() if "c_spheres" in d.files
-                             else np.zeros(0, np.int64))
-        if law is None:
-            law = ContactLaw.from_dict(meta["law"])
-        elif law.to_dict() != meta["law"]:
-            raise ValueError("law differs from the one stored in the checkpoint")
-        sim = cls.__new__(cls)
-        sim.order = order
-        sim.particles = parts
-        sim.clumps = clumps
-        if clumps is not None:
-            sim.body_order = body_order
-        sim.clump_spheres = clump_spheres
-        sim.dim = meta["dim"]
-        sim.law = law
-        sim.dt = meta["dt"]
-        sim.dt_critical = meta["dt_critical"]
-        sim.skin = meta["skin"]
-        sim.local_damping = meta["local_damping"]
-        sim.threads = meta["threads"]
-        sim.kernel_choice = meta.get("kernel", "auto")
-        sim.servo = ServoSettings(**meta["servo"])
-        sim.wall_time = meta["wall_time"]
-        sim.state = EngineState.from_dict(arrays)
-        # the rebuild criterion's two largest displacements, from the displacements themselves
-        # (checkpoints written before the criterion used two kept only the largest)
-        d2 = np.sort(np.concatenate(([0.0, 0.0], np.einsum("ij,ij->i", sim.state.disp,
-                                                            sim.state.disp))))
-        sim.state.acc[K.A_MAXD2], sim.state.acc[K.A_MAXD2_2] = d2[-1], d2[-2]
-        sim._init_runtime()
-        return sim
 
 
 def _with_members(pdat, inv, clumps: Clumps):

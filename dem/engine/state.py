@@ -1,13 +1,17 @@
 """The engine's state: every array the step kernel reads or writes, named once.
 
 ``EngineState`` is what a checkpoint stores, what grows when the pair arrays are full and
-what the kernel receives (its parameters after the scalars are these fields, in this
-order; ``tests/dem/test_engine.py`` checks that they agree). Per-thread scratch is not
-state and lives in ``Simulation``.
+what the kernel receives: ``as_kernel_tuple()`` hands its fields to the step kernel as one
+``KernelState`` named tuple (a Numba-typed tuple with one field per dataclass field, made
+from the dataclass once, so that a field added here reaches the kernel by name;
+``tests/dem/test_engine.py`` checks that the kernel reads exactly these fields).
+Per-thread scratch is not state and lives in ``Simulation``.
 """
 from __future__ import annotations
 
+from collections import namedtuple
 from dataclasses import dataclass, field, fields
+import operator
 
 import numpy as np
 
@@ -100,6 +104,11 @@ class EngineState:
         """The fields in order: the kernel's state arguments."""
         return tuple(getattr(self, f.name) for f in fields(self))
 
+    def as_kernel_tuple(self) -> "KernelState":
+        """The fields as one ``KernelState`` named tuple: the step kernel's state argument
+        (built for each kernel call: ``grow`` and a reorder replace arrays)."""
+        return _kernel_tuple(self)
+
     def as_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
@@ -129,7 +138,7 @@ class EngineState:
 
     @classmethod
     def from_dict(cls, d: dict) -> "EngineState":
-        if "grp" not in d:  # a checkpoint of spheres written before clumps existed
+        if "grp" not in d:  # a checkpoint without the clump arrays holds spheres only
             d = dict(d)
             n = d["pdat"].shape[0]
             nb = cls.no_bodies(n)
@@ -139,3 +148,14 @@ class EngineState:
             raise ValueError(f"checkpoint lacks the engine arrays {missing}")
         return cls(**{k: d[k] for k in cls.names()})
 
+
+#: the step kernel's view of an ``EngineState``: the same fields, in the same order, as a
+#: named tuple (Numba passes a tuple of arrays to a compiled function; a dataclass it
+#: cannot). Defined at module level so that Numba's on-disk cache finds the class by name.
+KernelState = namedtuple("KernelState", EngineState.names())
+_get_fields = operator.attrgetter(*EngineState.names())
+
+
+def _kernel_tuple(s: EngineState) -> KernelState:
+    # once per kernel call: attrgetter rather than dataclasses.fields (6 µs against 1)
+    return tuple.__new__(KernelState, _get_fields(s))

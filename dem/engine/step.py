@@ -2,8 +2,10 @@
 
 One call of ``advance`` runs up to ``nsteps`` steps of
 
-1. neighbour-list rebuild when the skin criterion says so (the bin search and the history
-   merge parallel, in fixed chunks: ``pairs.build_pairs_parallel``);
+1. neighbour-list rebuild when the skin criterion says so (binning, bin search and history
+   merge parallel over fixed chunks: ``pairs.build_pairs_parallel``, the same list in the
+   same order as the serial build); before it, a ``REORDER`` status when the
+   particle order has decayed (``Simulation`` then reorders the rows along a Morton curve);
 2. pair forces — parallel over fixed chunks of pairs, each pair writing its own row, so
    there are no races; the chunk partial sums (stress, energies, counts) are added in a
    fixed order, so the result does not depend on the number of threads;
@@ -23,12 +25,18 @@ The energy audit is consistent with the leapfrog scheme: kinetic energy at step 
 ½ m v_{n−½}·v_{n+½} and boundary work is the trapezoidal rule on V σ : L, which makes the
 balance exact for linear springs apart from contact onset/release within a step.
 
+The kernel is called as ``kernel(nsteps, cfg, gs, st)``: ``cfg`` a :class:`StepConfig` (the
+scalars and the packed law), ``gs`` the per-thread scratch of the pair gather, ``st`` the
+engine's arrays as ``EngineState.as_kernel_tuple()``; both tuples are unpacked into locals
+at the top of ``_advance``, so the loops read the arrays as before.
+
 It returns a ``layout.StepStatus`` code (done, pair capacity exceeded: grow and call again,
 stop condition met, non-finite state) instead of raising.
 """
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -37,7 +45,8 @@ from numba import njit, prange, uint64
 from .cell import inverse3
 from .clumps import body_loads, free_rotation, place_members, quat_matrix, wrap_bodies
 from .contact import law_kind, pair_loops, LAW_KINDS
-from .layout import (A_D_DAMP, A_D_FRIC, A_D_VISC, A_E_EL, A_KE_R, A_KE_T, A_MAXD2, A_MAXD2_2,
+from .layout import (A_ORDER_BASE, A_ORDER_FAR, S_REORDER_FACTOR, S_REORDER_FAR_MAX,
+                     S_REORDER_MARGIN, S_REORDER_WINDOW, ST_REORDER, A_D_DAMP, A_D_FRIC, A_D_VISC, A_E_EL, A_KE_R, A_KE_T, A_MAXD2, A_MAXD2_2,
                      A_NC, A_NPAIRS, A_NREB, A_REBUILD, A_SLIP, A_STEP, A_STIFF, A_STRESS,
                      A_SUMFC, A_SUMFI, A_TIME, A_UNBAL, A_VOL, A_VSPREV, A_W, G_MSTAR, G_RI, G_RJ,
                      LAW_MU_R, NACC, PAIR_CHUNK, PART_CHUNK, PI, PM,
@@ -117,12 +126,61 @@ def _reduce(i, o, pair_off, adj_off, adj, frc):
     return fx, fy, fz, tx, ty, tz
 
 
-def _advance(nsteps, dim, dt, skin, damp, frictional, lp, gs,
-             pdat, inv, frc, disp, pij, hs, o, adj, pair_off, adj_off, new_ij, new_off,
-             h, hstart, hbuild, lgrad, mode, target, rate, spar, acc, grp, bdat, mdat, boff,
-             bsum):
-    # the parameters after ``gs`` are the fields of ``state.EngineState``, in order;
-    # ``frictional`` picks the force loop (see ``kernel``)
+class StepConfig(NamedTuple):
+    """The scalars of one kernel call (SI units), passed to ``_advance`` as one tuple."""
+    dim: int            # 2 or 3
+    dt: float           # time step, s
+    skin: float         # Verlet skin, m
+    damp: float         # Cundall local damping, [0, 1)
+    frictional: bool    # run the frictional force loop (see ``kernel``)
+    lp: tuple           # the packed contact law (``ContactLaw.to_array``), floats
+
+    @classmethod
+    def of(cls, dim, dt, skin, damp, frictional, lp) -> "StepConfig":
+        """With each field of the one type the compiled kernels take (a bool where a
+        numpy bool came, a float where an int came), so that no call types a new
+        specialisation of the kernel."""
+        return cls(int(dim), float(dt), float(skin), float(damp), bool(frictional),
+                   tuple(float(x) for x in lp))
+
+
+def _advance(nsteps, cfg, gs, st):
+    # cfg: a ``StepConfig``; gs: per-thread gather scratch (n_threads, G_ROWS, PAIR_CHUNK);
+    # st: ``EngineState.as_kernel_tuple()``, the engine's arrays by name. Both are unpacked
+    # here, once per call, so that the loops below (and the parallel regions Numba outlines
+    # from them) read plain local arrays and scalars, as they did when each was a parameter.
+    dim = cfg.dim
+    dt = cfg.dt
+    skin = cfg.skin
+    damp = cfg.damp
+    frictional = cfg.frictional
+    lp = cfg.lp
+    pdat = st.pdat
+    inv = st.inv
+    frc = st.frc
+    disp = st.disp
+    pij = st.pij
+    hs = st.hs
+    o = st.o
+    adj = st.adj
+    pair_off = st.pair_off
+    adj_off = st.adj_off
+    new_ij = st.new_ij
+    new_off = st.new_off
+    h = st.h
+    hstart = st.hstart
+    hbuild = st.hbuild
+    lgrad = st.lgrad
+    mode = st.mode
+    target = st.target
+    rate = st.rate
+    spar = st.spar
+    acc = st.acc
+    grp = st.grp
+    bdat = st.bdat
+    mdat = st.mdat
+    boff = st.boff
+    bsum = st.bsum
     n = pdat.shape[0]
     nb = bdat.shape[0]
     nfree = n - mdat.shape[0]
@@ -165,6 +223,14 @@ def _advance(nsteps, dim, dt, skin, damp, frictional, lp, gs,
         # largest, which one rattler makes far too cautious (settling: a rebuild every 19 steps)
         umax = math.sqrt(acc[A_MAXD2]) + math.sqrt(acc[A_MAXD2_2])
         if acc[A_REBUILD] > 0.0 or umax + math.sqrt(fnorm) * lmax > skin:
+            # a rebuild is due: first, if the particle order has decayed since its baseline
+            # (or is far from local in any case), hand back so that ``Simulation`` reorders
+            # the rows; the rebuild then runs on the new order. After a reorder the
+            # baseline is unset (< 0), so the next call rebuilds rather than asking again.
+            if spar[S_REORDER_FACTOR] > 0.0 and acc[A_ORDER_BASE] >= 0.0 and (
+                    acc[A_ORDER_FAR] > min(spar[S_REORDER_FACTOR] * acc[A_ORDER_BASE]
+                                           + spar[S_REORDER_MARGIN], spar[S_REORDER_FAR_MAX])):
+                return ST_REORDER
             hinv = np.empty((3, 3))
             inverse3(h, hinv)
             wrap_positions(pdat, h, hinv, dim)
@@ -179,7 +245,7 @@ def _advance(nsteps, dim, dt, skin, damp, frictional, lp, gs,
                 acc[A_NPAIRS] = npairs_old
                 acc[A_REBUILD] = float(cnt)
                 return ST_PAIR_CAPACITY
-            for p in prange(cnt):
+            for p in range(cnt):
                 for q in range(3):
                     pij[p, q] = new_ij[p, q]
                 for q in range(hs.shape[0]):
@@ -192,6 +258,17 @@ def _advance(nsteps, dim, dt, skin, damp, frictional, lp, gs,
             acc[A_NREB] += 1.0
             acc[A_MAXD2] = 0.0
             acc[A_MAXD2_2] = 0.0
+            # the locality of the order: pairs whose rows lie far apart (an integer count,
+            # so the same for any thread count)
+            if spar[S_REORDER_FACTOR] > 0.0:
+                win = spar[S_REORDER_WINDOW]
+                nfar = 0
+                for p in range(cnt):
+                    if pij[p, 1] - pij[p, 0] > win:
+                        nfar += 1
+                acc[A_ORDER_FAR] = nfar / max(cnt, 1)
+                if acc[A_ORDER_BASE] < 0.0:
+                    acc[A_ORDER_BASE] = acc[A_ORDER_FAR]
             for i in range(n):
                 disp[i, 0] = 0.0
                 disp[i, 1] = 0.0
@@ -504,7 +581,7 @@ def kernel(parallel: bool, lp, bodies: bool = False):
     """The step kernel (``_advance``) compiled for the packed law ``lp`` (its kind and
     dashpot switch: ``contact.law_kind``), parallel or serial, with or without the loops of
     rigid clumps (``bodies``: the state has clump bodies; a compilation without them must be
-    given none). Its ``frictional`` argument picks the force loop: the frictional one for a
+    given none). Its ``StepConfig.frictional`` picks the force loop: the frictional one for a
     law with μ > 0 or rolling resistance, and once after friction is removed (μ = 0 caps
     every shear force to zero: the same forces, but stored shear histories are released
     and their energy booked as slip work); else the frictionless one."""

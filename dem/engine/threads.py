@@ -1,15 +1,12 @@
 """Which Numba threading layer the engine uses, and whether its parallel kernel pays.
 
-What was measured (issue 8, 2-core Xeon, Numba 0.68.1): the step kernel launches two
-parallel regions per step. A launch of an empty ``prange`` costs about 1.6 µs under the
-``omp`` layer and under oneTBB 2023.2 (PyPI ``tbb``), 150–200 µs under ``workqueue``
-(Numba's fallback, which wakes its threads through condition variables), and under the
-oneTBB 2021.8 of Debian 12 (``libtbb12``, pulled in by the Yade and LIGGGHTS packages)
-50 µs for the first few thousand launches, *growing* with every launch to 2 ms after
-30,000 — independent of ``numba.set_num_threads`` and of our kernel (a trivial ``prange``
-loop shows it). Numba's TBB pool creates a task arena per launch; that old oneTBB release
-gets slower at it the more often it is done. A 2000-sphere step takes ~100 µs on one
-core, so neither of the slow layers can ever make the parallel kernel pay.
+The step kernel launches two parallel regions per step, so the cost of one launch decides
+whether threads pay. Under ``omp`` and a recent oneTBB a launch is cheap; under
+``workqueue`` (Numba's fallback, which wakes its threads through condition variables) it
+is not, and under some older oneTBB releases (Numba's TBB pool creates a task arena per
+launch) it grows with every launch. A step of a small packing is short enough that a slow
+layer can never make the parallel kernel pay. The figures: docs/engine.md, "Threading
+layers", and docs/performance.md.
 
 So, once per process:
 

@@ -1,5 +1,5 @@
 """grainlaw.dem.lab — the virtual laboratory on the engine: sample generation and
-preparation (``samples``, ``packing``), element tests along ``constitutive.paths``
+preparation (``samples``, ``packing``; their parameters grouped in ``recipes``), element tests along ``constitutive.paths``
 (``runner.run``, put together from ``control``: the path as engine control once per segment,
 ``record``: the recorder and the result, ``store``: atomic files, resume, provenance), plots
 and the ``grainlaw dem`` commands."""
@@ -11,6 +11,8 @@ _LAZY = {
     "SnapshotTaker": "record", "run": "runner", "SegmentControl": "control",
     "inertia_number": "control", "strain_rate_for_inertia": "control",
     "RunStore": "store", "provenance": "store", "random_packing": "packing",
+    "Material": "recipes", "Generation": "recipes", "Compaction": "recipes",
+    "Stepping": "recipes", "Recording": "recipes", "Driving": "recipes",
 }
 __all__ = sorted(_LAZY)
 

@@ -38,7 +38,6 @@ from dataclasses import asdict
 import copy
 import datetime as _dt
 import hashlib
-import math
 import signal
 import threading
 import time as _time
@@ -48,14 +47,15 @@ from pathlib import Path as _P
 import numpy as np
 
 from grainlaw.constitutive.paths import Path, Segment, EndCondition
-from ..engine import Simulation, ServoSettings
+from ..engine import Simulation
 from .samples import Sample, body_scale, compile_notice
 from .control import (SegmentControl, segment_control, segment_rates, inertia_number,
                       strain_rate_for_inertia, DEFAULT_SERVO_GAIN, KERNEL_STRAINS)
+from .recipes import Recording, Driving, RUN_RECIPES, merge
 from .record import CONVENTIONS, Recorder, Result, SnapshotTaker, _value
 from .store import RunStore, RunFolderDamaged, config_key, provenance
 
-__all__ = ["run", "segment_control", "strain_rate_for_inertia", "inertia_number",
+__all__ = ["run", "Recording", "Driving", "segment_control", "strain_rate_for_inertia", "inertia_number",
            "DEFAULT_SERVO_GAIN", "RunInterrupted", "sample_key"]
 
 #: quantities whose values at a segment start are kept (relative end conditions, ``until``)
@@ -224,19 +224,24 @@ class _DeferredInterrupt:
             self._old = None
 
 
-def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_quantity=None,
-        inertia: float = 1e-3, rate: str = "inertia", max_rate: float = 100.0,
-        servo: ServoSettings | None = None, integral: float = 0.3,
-        equilibrium_tol=(0.005, 0.01),
-        max_steps: int = 50_000_000, out=None, checkpoint_every: int = 50,
+def run(sample, path, *, until=None, recording: Recording | None = None,
+        driving: Driving | None = None, out=None, checkpoint_every: int = 50,
         resume: bool = True, progress: bool = False, callback=None, label: str = "",
-        on_resume=None) -> Result:
+        on_resume=None, **flat) -> Result:
     """Run ``path`` on ``sample`` (not modified: a copy is sheared) and return a Result.
 
     sample : ``dem.lab.Sample``, ``dem.Simulation`` or the path of a saved Sample.
     path : ``constitutive.paths.Path`` (or one Segment), same dim as the sample.
     until : extra stop for the whole test, an EndCondition or (quantity, value) (absolute;
         strains from the start of the test), checked after every record.
+    recording : ``dem.lab.recipes.Recording`` — record_every, snapshots, snapshot_quantity.
+    driving : ``dem.lab.recipes.Driving`` — inertia, rate, max_rate, servo, integral,
+        equilibrium_tol, max_steps.
+
+    Each field of the two recipes is also a flat keyword (``run(s, path, inertia=2e-3)``),
+    which overrides the field of a recipe given beside it; a keyword that names no field is
+    a TypeError. The fields:
+
     record_every : steps between records (int ≥ 1), or a float > 0: strain of the test
         quantity between records (converted with each straining segment's rate). Default:
         400 records over each straining segment's end strain.
@@ -269,12 +274,12 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
     (``package_version``, ``git_revision``, ``numba_version``) and ``threading`` =
     ``Simulation.threading()`` of the last stepping (kernel, threads, Numba layer).
     """
-    if rate not in ("inertia", "path"):
-        raise ValueError(f"rate must be 'inertia' or 'path', got {rate!r}")
-    if not (math.isfinite(inertia) and inertia > 0):
-        raise ValueError(f"inertia (target inertia number) must be finite and > 0, got {inertia!r}")
-    if not (math.isfinite(max_rate) and max_rate > 0):
-        raise ValueError(f"max_rate must be finite and > 0 1/s, got {max_rate!r}")
+    r = merge("run", RUN_RECIPES, dict(recording=recording, driving=driving), flat)
+    rec_, drv = r["recording"], r["driving"]
+    record_every, snapshots = rec_.record_every, rec_.snapshots
+    snapshot_quantity = rec_.snapshot_quantity
+    inertia, rate, max_rate, servo = drv.inertia, drv.rate, drv.max_rate, drv.servo
+    integral, equilibrium_tol, max_steps = drv.integral, drv.equilibrium_tol, drv.max_steps
     if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
         raise ValueError(f"checkpoint_every must be an integer >= 1 (records), got {checkpoint_every!r}")
     _check_record_every(record_every)
@@ -295,8 +300,6 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
                   equilibrium_tol=list(equilibrium_tol),
                   max_steps=max_steps, label=label)
     smp = _as_sample(sample)
-    # runs keyed before the sample joined the key still resume
-    legacy_key = config_key(config)
     config["sample"] = sample_key(smp)
     key = config_key(config)
     kw = dict(until=until, record_every=record_every, snapshots=snapshots, squant=squant,
@@ -306,17 +309,16 @@ def run(sample, path, *, until=None, record_every=None, snapshots=(), snapshot_q
               callback=callback, label=label, on_resume=on_resume)
     store = RunStore(out) if out is not None else None
     if store is None:
-        return _run(store, smp, path, config, key, legacy_key, **kw)
+        return _run(store, smp, path, config, key, **kw)
     with store.lock():  # one writer per directory: a second process gets FolderLocked
-        return _run(store, smp, path, config, key, legacy_key, **kw)
+        return _run(store, smp, path, config, key, **kw)
 
 
-def _run(store, smp, path, config, key, legacy_key, *, until, record_every, snapshots,
+def _run(store, smp, path, config, key, *, until, record_every, snapshots,
          squant, inertia, rate, max_rate, servo, integral, equilibrium_tol, max_steps,
          checkpoint_every, resume, progress, callback, label, on_resume):
     """``run`` past its checks, holding the directory's lock."""
-    state = store.load_state((key, legacy_key), config) if (store is not None and resume) \
-        else None
+    state = store.load_state(key, config) if (store is not None and resume) else None
     if state is not None and on_resume is not None:
         on_resume(store.describe())
     if state is not None and state.get("finished"):

@@ -16,6 +16,9 @@ What is here
   the densest packing, seeds 002/004), :func:`search_mu_prep` to hit a target void ratio
   e0 within 0.005, and :func:`densification_index` / :func:`void_ratio_bounds` for
   I_D = (e_up − e)/(e_up − e_low) (seed 002);
+* :func:`prepare`: generation, compaction and the switch to the test friction in one call,
+  its parameters in the recipes of ``dem.lab.recipes`` (``Material``, ``Generation``,
+  ``Compaction``, ``Stepping``) or as flat keywords;
 * :class:`Sample`: a prepared packing (a ``dem.Simulation``) plus its preparation record;
   ``save``/``load`` through engine checkpoints (``.npz``) and a JSON side file, and
   ``copy`` so that one sample is sheared along many paths (seed 004).
@@ -40,18 +43,20 @@ from ..engine import (Particles, ContactLaw, LinearNormal, CoulombTangential, Si
 from ..engine.simulation import STABLE_FRACTION
 from .control import strain_rate_for_inertia
 from .packing import random_packing
+from .recipes import (Material, Generation, Compaction, Stepping, PREPARE_RECIPES, merge)
 from grainlaw.constitutive.paths import measure
 
 __all__ = ["uniform_radii", "mixture_radii", "generate", "make_law", "compact", "Sample",
-           "prepare", "search_mu_prep", "densification_index", "void_ratio_bounds",
+           "prepare", "Material", "Generation", "Compaction", "Stepping", "search_mu_prep", "densification_index", "void_ratio_bounds",
            "PERI_TRIAX", "BIAXIAL_2D"]
 
 #: the "peri-triax" scene of the engine issue (3D, mm spheres)
 PERI_TRIAX = dict(dim=3, radius_range=(0.7e-3, 1.3e-3), density=2650.0, kn=1e5, ks=0.75e5,
                   mu=0.5, mu_prep=0.0, local_damping=0.2, dt=1.5076e-6, p0=100e3)
 #: compaction time step / critical step of a frictionless compaction (``prepare``'s
-#: prep_safety="auto")
-PREP_SAFETY = 0.5
+#: prep_safety="auto"): the largest allowed, STABLE_FRACTION; frictionless compactions of
+#: the peri-triax scene stayed stable up to 1.2 (docs/element_tests.md)
+PREP_SAFETY = STABLE_FRACTION
 #: 2D biaxial defaults after seed 001 (0.26–0.66 mm diameters, kn = ks = 1e9 N/m per m)
 BIAXIAL_2D = dict(dim=2, radius_range=(0.13e-3, 0.33e-3), density=2650.0, kn=1e9, ks=1e9,
                   mu=0.5, mu_prep=0.0, local_damping=0.7, dt=None, p0=100e3)
@@ -221,8 +226,8 @@ def body_scale(sim: Simulation) -> tuple[float, float]:
 #: jam down to random loose packing, ~0.55 (Silbert 2010, Soft Matter 6, 2918; Jerkins et
 #: al. 2008, PRL 101, 018301: 0.550), disks ~0.76: 0.50 and 0.70 (``APPROACH_FRACTION``).
 #: Frictionless spheres jam only at random close packing, ~0.64 (O'Hern et al. 2003, PRE
-#: 68, 011306): their approach goes on to 0.57 (``APPROACH_FRACTION_FRICTIONLESS``;
-#: measured, N = 2000, seeds 0-9: 22 % fewer compaction steps, the same mean e0).
+#: 68, 011306): their approach goes on to 0.57 (``APPROACH_FRACTION_FRICTIONLESS``:
+#: fewer compaction steps, the same mean e0; the figures are in docs/performance.md).
 APPROACH_FRACTION = {3: 0.50, 2: 0.70}
 APPROACH_FRACTION_FRICTIONLESS = {3: 0.57, 2: 0.70}
 
@@ -449,20 +454,32 @@ class Sample:
         return cls(sim, meta)
 
 
-def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None, radii=None,
-            mixture=None, density: float = 2650.0, kn: float | None = None,
-            ks: float | None = None, mu: float = 0.5, mu_prep: float = 0.0,
-            normal_damping: float = 0.0, local_damping: float | None = None,
-            dt: float | None = None, safety: float = 0.25,
-            prep_safety: float | str | None = "auto", seed: int = 0,
-            method: str = "rsa", packing_fraction: float | None = None,
-            tol_stress: float = 0.005, tol_unbalanced: float = 0.01,
-            max_steps: int = 2_000_000, servo: ServoSettings | None = None,
-            inertia_prep: float = 1e-3, approach_inertia: float | None = 1e-2,
-            approach_fraction: float | None = None, threads: int | None = None, progress: bool = False,
-            shear_free: bool = True) -> Sample:
+def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3,
+            material: Material | None = None, generation: Generation | None = None,
+            compaction: Compaction | None = None, stepping: Stepping | None = None,
+            seed: int = 0, threads: int | None = None, progress: bool = False,
+            **flat) -> Sample:
     """Generate, compact isotropically to ``p0`` with friction ``mu_prep``, switch the
     friction to ``mu`` and mark the strain reference. Returns a :class:`Sample`.
+
+    n : number of particles (>= 2); dim : 2 (disks) or 3 (spheres); p0 : the isotropic
+    pressure, Pa (> 0); seed : of the sizes and positions; threads : Numba threads
+    (results do not depend on it); progress : a progress bar.
+
+    The rest comes in four recipes (``dem.lab.recipes``, each checked when made):
+
+    * ``material`` — :class:`~dem.lab.recipes.Material`: density (kg/m³), kn, ks (N/m),
+      the test's friction mu, normal_damping, local_damping;
+    * ``generation`` — :class:`~dem.lab.recipes.Generation`: radius_range, radii or
+      mixture, method, packing_fraction;
+    * ``compaction`` — :class:`~dem.lab.recipes.Compaction`: mu_prep, prep_safety,
+      tol_stress, tol_unbalanced, max_steps, servo, inertia_prep, approach_inertia,
+      approach_fraction, shear_free;
+    * ``stepping`` — :class:`~dem.lab.recipes.Stepping`: the test's dt (s) and safety.
+
+    Each field is also a flat keyword, ``prepare(500, mu_prep=0.3, kn=2e5)``, that
+    overrides the field of a recipe given beside it (``search_mu_prep`` varies mu_prep that
+    way); a keyword that names no field is a TypeError.
 
     Defaults follow the "peri-triax" scene in 3D (radii 0.7–1.3 mm, kn = 1e5 N/m,
     ks = 0.75e5 N/m, Cundall damping 0.2) and seed 001 in 2D (radii 0.13–0.33 mm,
@@ -482,19 +499,36 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
         critical step); the returned sample runs at it.
     prep_safety : the compaction's time step as a fraction of the critical step (at most
         ``dem.engine.simulation.STABLE_FRACTION``), never below the test's ``dt``; None
-        compacts at the test's dt; "auto" (default): ``PREP_SAFETY`` = 0.5 when μ_prep = 0,
+        compacts at the test's dt; "auto" (default): ``PREP_SAFETY`` = 0.7 when μ_prep = 0,
         else the test's dt. A frictionless compaction ends in the same static equilibrium
         whatever its step: over seeds 0–9 (N = 2000, the peri-triax scene,
-        docs/element_tests.md) 0.5 instead of the scene's 0.335 gives the same e0 (0.5361 ±
-        0.0033 against 0.5365 ± 0.0041), Z0, q/p and peak strength in 35 % fewer steps. A
+        docs/element_tests.md) 0.7 instead of 0.5 gives the same e0 (0.5376 ± 0.0026 against
+        0.5372 ± 0.0039), Z0, q/p, peak and critical-state strength in 33 % fewer steps
+        (0.5 against the scene's 0.335: 35 % fewer). A
         frictional one does not: with μ_prep = 1 the larger step gave e0 0.005 denser on
         each of seeds 0–3 (μ_prep = 0.3: no shift), so it keeps the test's step unless asked.
     approach_inertia : the servo's rate cap while the gas is compressed towards p0 (see
         :func:`compact`; None: the whole compaction at ``inertia_prep``), up to the packing
         fraction ``approach_fraction``.
+
+    ``meta`` records every field under its flat name, as before the recipes.
     """
     n = _check_n(n)
     _check_dim(dim)
+    if not (math.isfinite(p0) and p0 > 0):
+        raise ValueError(f"p0 must be a finite pressure > 0 Pa, got {p0!r}")
+    r = merge("prepare", PREPARE_RECIPES, dict(material=material, generation=generation,
+                                               compaction=compaction, stepping=stepping), flat)
+    mat, gen, com, stp = r["material"], r["generation"], r["compaction"], r["stepping"]
+    radius_range, radii, mixture = gen.radius_range, gen.radii, gen.mixture
+    method, packing_fraction = gen.method, gen.packing_fraction
+    density, kn, ks, mu = mat.density, mat.kn, mat.ks, mat.mu
+    normal_damping, local_damping = mat.normal_damping, mat.local_damping
+    dt, safety = stp.dt, stp.safety
+    mu_prep, prep_safety, servo = com.mu_prep, com.prep_safety, com.servo
+    tol_stress, tol_unbalanced, max_steps = com.tol_stress, com.tol_unbalanced, com.max_steps
+    inertia_prep, approach_inertia = com.inertia_prep, com.approach_inertia
+    approach_fraction, shear_free = com.approach_fraction, com.shear_free
     base = PERI_TRIAX if dim == 3 else BIAXIAL_2D
     kn = base["kn"] if kn is None else kn
     ks = base["ks"] if ks is None else ks
@@ -502,17 +536,8 @@ def prepare(n: int = 2000, *, dim: int = 3, p0: float = 100e3, radius_range=None
     if dt is None and dim == 3 and radius_range is None and radii is None and mixture is None \
             and kn == PERI_TRIAX["kn"] and density == PERI_TRIAX["density"]:
         dt = PERI_TRIAX["dt"]
-    if not (math.isfinite(mu_prep) and mu_prep >= 0):
-        raise ValueError(f"mu_prep (friction during compaction) must be finite and >= 0, "
-                         f"got {mu_prep!r}")
-    if not (math.isfinite(mu) and mu >= 0):
-        raise ValueError(f"mu (test friction coefficient) must be finite and >= 0, got {mu!r}")
-    if not (math.isfinite(p0) and p0 > 0):
-        raise ValueError(f"p0 must be a finite pressure > 0 Pa, got {p0!r}")
     prep_safety = _prep_safety(prep_safety, mu_prep)
     if mixture is not None:
-        if radii is not None or radius_range is not None:
-            raise ValueError("give only one of radius_range, radii, mixture")
         radii = mixture_radii(n, mixture["radii"], mixture["fractions"],
                               by=mixture.get("by", "area"), dim=dim)
         _rng(seed).shuffle(radii)

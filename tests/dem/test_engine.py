@@ -305,20 +305,41 @@ def test_rolling_resistance_is_elastic_then_capped():
     assert elastic > 5 and capped > 5
 
 
-def test_kernel_arguments_are_the_state_fields_in_order():
-    # the kernel call passes EngineState.arrays(); a field added to one and not the other
-    # would shift every argument after it
+def test_kernel_reads_the_state_fields_by_name():
+    # the kernel takes (nsteps, StepConfig, scratch, EngineState.as_kernel_tuple()) and
+    # unpacks both tuples by name: the tuple carries every EngineState field in order, the
+    # kernel reads each field it is given, and each StepConfig field
     import inspect
+    import re
     from grainlaw.dem.engine import step
-    from grainlaw.dem.engine.state import EngineState
-    params = list(inspect.signature(step._advance).parameters)
-    assert params[params.index("gs") + 1:] == list(EngineState.names())
+    from grainlaw.dem.engine.state import EngineState, KernelState
+    assert list(inspect.signature(step._advance).parameters) == ["nsteps", "cfg", "gs", "st"]
+    assert KernelState._fields == EngineState.names()
+    src = inspect.getsource(step._advance)
+    assert set(re.findall(r"\bst\.(\w+)", src)) == set(EngineState.names())
+    assert set(re.findall(r"\bcfg\.(\w+)", src)) == set(step.StepConfig._fields)
+    for name in EngineState.names():   # unpacked into a local of the same name
+        assert re.search(rf"^    {name} = st\.{name}$", src, re.M), name
+    parts, cell = random_packing(20, dim=3, seed=1)
+    st = Simulation(parts, cell).state
+    kt = st.as_kernel_tuple()
+    assert all(a is b for a, b in zip(kt, st.arrays())) and len(kt) == len(st.arrays())
+
+
+def test_step_config_has_one_type_per_field():
+    # a numpy bool or an int where the kernels were compiled for a bool or a float would
+    # type a new specialisation of the kernel (a cold compile of ~30 s)
+    from grainlaw.dem.engine.step import StepConfig
+    c = StepConfig.of(np.int64(3), 1, 2e-5, 0, np.bool_(True), np.array([1.0, 2]))
+    assert [type(v) for v in c] == [int, float, float, float, bool, tuple]
+    assert all(type(x) is float for x in c.lp)
 
 
 def test_step_status_codes_are_named():
     from grainlaw.dem.engine import layout, StepStatus
     assert [int(s) for s in StepStatus] == [layout.ST_DONE, layout.ST_PAIR_CAPACITY,
-                                            layout.ST_STOPPED, layout.ST_NON_FINITE]
+                                            layout.ST_STOPPED, layout.ST_NON_FINITE,
+                                            layout.ST_REORDER]
 
 
 def test_pair_arrays_grow_keeping_the_listed_pairs():
@@ -500,8 +521,8 @@ def test_removing_friction_releases_the_stored_shear_forces_once(packing3d, monk
 
             def frictional_always(par, lp, bodies=False):
                 k = plain(par, lp, bodies)
-                # the kernel's sixth argument picks the force loop: always the frictional one
-                return lambda *args: k(*args[:5], True, *args[6:])
+                # the StepConfig's ``frictional`` picks the force loop: always the frictional one
+                return lambda n, cfg, gs, st: k(n, cfg._replace(frictional=True), gs, st)
             monkeypatch.setattr(step, "kernel", frictional_always)
         sim.run(300)
         monkeypatch.undo()

@@ -183,6 +183,37 @@ def test_auto_mode_runs_the_faster_compilation_and_retimes_the_other(monkeypatch
     assert set(sim.threading()["wall_s_per_step"]) == {"serial", "parallel"}
 
 
+
+def test_threads_from_numba_come_back_after_a_retiming_within_one_run_call(monkeypatch):
+    # threads=None reads Numba's count; the one-thread steps of the auto mode set that
+    # count to one, and until 2026-12-22 the choice then read the one back: after the
+    # first re-timing call, the rest of a long run (a compaction: ~12,000 steps) stayed
+    # on one thread however much faster two were
+    import numba
+    from grainlaw.dem.engine import simulation as S
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs two Numba threads")
+    monkeypatch.setattr(T, "_health", {"layer": "omp", "launch_cost_s": 1.6e-6, "fast": True,
+                                       "reason": "ok", "priority_set_by_grainlaw": True})
+    numba.set_num_threads(2)
+    sim = _gas()                                  # threads=None: Numba's, 2
+    sim._cost = {"parallel": 1e-9, "serial": 1.0}  # two threads look far faster ...
+    sim._since_retime = S.RETIME_STEPS             # ... and a re-timing of one is due
+    kinds = []
+    kernel = sim._kernel
+
+    def spy(kind, nthreads, lp):
+        kinds.append((kind, nthreads, numba.get_num_threads()))
+        return kernel(kind, nthreads, lp)
+
+    monkeypatch.setattr(sim, "_kernel", spy)
+    sim.run(S.RETIME_SAMPLE + 300, chunk=100)     # one run call, several kernel calls
+    assert kinds[0][:2] == ("serial", 1)           # the re-timing call
+    assert [k[:2] for k in kinds[1:]] == [("parallel", 2)] * (len(kinds) - 1)
+    assert len(kinds) >= 3
+    assert sim._compiled == "parallel"             # one compilation served both
+    assert numba.get_num_threads() == 2            # given back to the caller
+
 _ONE_KERNEL = r"""
 import json
 from grainlaw.dem.engine import threads as T, step, pairs
