@@ -285,11 +285,77 @@ DM_FREE = dict(h0=(7.0, 0.05, 200.0), n_b=(1.1, 0.0, 8.0), A0=(0.7, 0.05, 5.0),
                n_d=(3.5, 0.0, 12.0))
 
 
+#: DMX, Dafalias–Manzari with the DEM's elasticity: n_e measured (ISO), and c_nb, the
+#: Lode dependence of the peak, fitted with the TE curve
+DMX_FREE = dict(DM_FREE, c_nb=(1.0, 0.2, 2.0))
+#: DMXP: DMX with a pressure-dependent dilatancy, A_d ∝ (p/p_a)^-n_p, fitted at once to the
+#: TC and TE of the two pressures of one density (n_p needs two pressures)
+DMXP_FREE = dict(DMX_FREE, n_p=(0.2, -0.5, 1.0))
+
+
+def sibling_scene(scene: str, scenes) -> str:
+    """The other pressure of the same density: ``dense100`` ↔ ``dense400`` (the scene
+    names of the virtual laboratory, density then p0 in kPa); ValueError when absent."""
+    dens = scene.rstrip("0123456789")
+    sib = [s for s in scenes if s != scene and s.rstrip("0123456789") == dens]
+    if not sib:
+        raise ValueError(f"DMXP: the pressure dependence of the dilatancy needs a second "
+                         f"pressure of the same density: no other '{dens}…' scene than "
+                         f"{scene!r} in {sorted(scenes)}")
+    return sib[0]
+
+
+def calibrate_dmxp(cal: dict, fixed: dict, max_nfev: int = 200, n_steps: int = 60) -> FitResult:
+    """Fit the shared parameters ``DMXP_FREE`` of DMXP to η and ε_v of the TC and TE of
+    several scenes at once (``cal``: scene → [Experiment], ``fixed``: scene → the
+    constants of :func:`dm_constants` measured on that scene, which the simulator merges
+    in per experiment)."""
+    exps = []
+    for sc, es in cal.items():
+        for e in es:
+            exps.append(Experiment(f"{sc}/{e.name}", e.series, e.path,
+                                   dict(e.provenance, scene=sc), e.dim))
+    base = dm_simulator(n_steps)
+
+    def simulate(par, exp):
+        return base(dict(fixed[exp.provenance["scene"]], **par), exp)
+    pars = lmfit.Parameters()
+    for k, (v, lo, hi) in DMXP_FREE.items():
+        pars.add(k, value=v, min=lo, max=hi)
+    return fit_curves(exps, simulate, pars, columns=("eta", "ev"), x="ea", ci="stderr",
+                      name="DMXP", max_nfev=max_nfev)
+
+
 def _dm_build(par):
     from grainlaw.constitutive.sand import DafaliasManzari
     keys = ("G0", "nu", "M", "c", "lam_c", "e_c0", "xi", "m", "h0", "c_h", "n_b", "A0", "n_d",
             "z_max", "c_z")
-    return DafaliasManzari(**{k: float(par[k]) for k in keys}, p_min=0.005 * par.get("p0", 1e5))
+    ext = {k: float(par[k]) for k in ("n_e", "c_nb", "n_p") if k in par}
+    return DafaliasManzari(**{k: float(par[k]) for k in keys}, **ext,
+                           p_min=0.005 * par.get("p0", 1e5))
+
+
+def elastic_exponent(iso: Experiment) -> dict:
+    """K0 (Pa) and n_e of K = K0 (p/p0)^n_e fitted to the loading branch of an isotropic
+    path: ε_v − ε_v0 = p0/K0 ((p/p0)^(1 − n_e) − 1)/(1 − n_e), least squares in ε_v (no
+    differentiation of the data). n_e = 1/2 for the hypoelasticity of Dafalias & Manzari,
+    1 for Cam-clay's K = v p/κ, 1/3 for Hertzian contacts, ≈ 0 for linear springs."""
+    from scipy.optimize import least_squares
+    seg = np.asarray(iso.column("segment")) == 0
+    p, ev = np.asarray(iso.column("p"), float)[seg], np.asarray(iso.column("ev"), float)[seg]
+    if len(p) < 4 or not p[-1] > 1.2 * p[0]:
+        raise ValueError("elastic_exponent: the isotropic loading branch must have >= 4 rows "
+                         f"and reach >= 1.2 p0 (got {len(p)} rows, p_end/p0 = "
+                         f"{p[-1] / p[0]:.3g})")
+    p0, dv = p[0], ev - ev[0]
+
+    def res(x):
+        K0, n = x
+        return (p0 / K0 * ((p / p0) ** (1.0 - n) - 1.0) / (1.0 - n) - dv) / max(np.ptp(dv), 1e-12)
+    K_guess = (p[-1] - p0) / max(dv[-1], 1e-12)
+    r = least_squares(res, [K_guess, 0.3], bounds=([1e-3 * K_guess, 0.0], [1e3 * K_guess, 0.95]))
+    return dict(K0=float(r.x[0]), n_e=float(r.x[1]), p0=float(p0),
+                rms=float(np.sqrt(np.mean(r.fun ** 2))))
 
 
 def dm_simulator(n_steps: int = 60, refine: int = 0):
@@ -298,13 +364,16 @@ def dm_simulator(n_steps: int = 60, refine: int = 0):
     return driver_simulator(_dm_build, n_steps=n_steps, initial=_initial_sand, refine=refine)
 
 
-def dm_constants(iso: Experiment, tc: Experiment, te: Experiment = None, csl=None) -> dict:
+def dm_constants(iso: Experiment, tc: Experiment, te: Experiment = None, csl=None,
+                 measured_exponent: bool = False) -> dict:
     """The Dafalias–Manzari constants the DEM measures directly: M from TC's critical
     state, c = M_e/M_c from TE's (the Lode parameter: without a TE it cannot be identified
     and ValueError says so), the CSL (``csl``: a ``constitutive.csl.PowerCSL``, e.g. fitted
     to the critical states of several calibration TCs), G0 from the small-strain shear
     modulus of ``small_strain_moduli`` through G = G0 p_a (2.97 − e)²/(1 + e) √(p/p_a)
-    (Dafalias & Manzari 2004 eq. 16) and ν from the same K and G."""
+    (Dafalias & Manzari 2004 eq. 16) and ν from the same K and G. ``measured_exponent``:
+    the exponent n_e of that law is the DEM's (:func:`elastic_exponent` on ISO) instead of
+    the paper's 1/2."""
     from grainlaw.constitutive.csl import P_ATM
     if te is None:
         raise ValueError("Dafalias-Manzari: the Lode parameter c = M_e/M_c cannot be "
@@ -316,25 +385,35 @@ def dm_constants(iso: Experiment, tc: Experiment, te: Experiment = None, csl=Non
     Me = critical_state(te)["eta"]
     mod = small_strain_moduli(iso, tc)
     e0, p0 = mod["e0"], mod["p0"]
-    G0 = mod["G"] / (P_ATM * (2.97 - e0) ** 2 / (1 + e0) * math.sqrt(p0 / P_ATM))
-    return dict(M=Mc, c=min(Me / Mc, 1.0), G0=G0, nu=min(max(mod["nu"], 0.0), 0.45),
-                lam_c=csl.lam, e_c0=csl.Gamma, xi=csl.xi, p0=p0, **DM_FIXED)
+    n_e = elastic_exponent(iso)["n_e"] if measured_exponent else 0.5
+    G0 = mod["G"] / (P_ATM * (2.97 - e0) ** 2 / (1 + e0) * (p0 / P_ATM) ** n_e)
+    out = dict(M=Mc, c=min(Me / Mc, 1.0), G0=G0, nu=min(max(mod["nu"], 0.0), 0.45),
+               lam_c=csl.lam, e_c0=csl.Gamma, xi=csl.xi, p0=p0, **DM_FIXED)
+    if measured_exponent:
+        # no calibration path reverses the dilatancy, so nothing identifies the
+        # fabric-dilatancy term: off (Toyoura's z_max = 4 makes a dense DEM sample
+        # contract so much on unloading that the drained TCUR cannot unload, status 5)
+        out.update(n_e=n_e, z_max=0.0)
+    return out
 
 
-def calibrate_dm(cal, fixed: dict, max_nfev: int = 200, n_steps: int = 60) -> FitResult:
-    """Fit h0, n_b, A0, n_d of Dafalias–Manzari to η and ε_v of the calibration TC (the
-    isotropic and TE paths enter through ``fixed``, see :func:`dm_constants`)."""
+def calibrate_dm(cal, fixed: dict, max_nfev: int = 200, n_steps: int = 60,
+                 free: dict = None) -> FitResult:
+    """Fit h0, n_b, A0, n_d of Dafalias–Manzari (``free``: name → (start, min, max),
+    default ``DM_FREE``) to η and ε_v of the calibration curves ``cal`` (the isotropic and
+    TE paths enter through ``fixed``, see :func:`dm_constants`)."""
     pars = lmfit.Parameters()
     for k, v in fixed.items():
         pars.add(k, value=v, vary=False)
-    for k, (v, lo, hi) in DM_FREE.items():
+    for k, (v, lo, hi) in (free or DM_FREE).items():
         pars.add(k, value=v, min=lo, max=hi)
     return fit_curves(list(cal), dm_simulator(n_steps), pars, columns=("eta", "ev"), x="ea",
                       ci="stderr", name="Dafalias-Manzari", max_nfev=max_nfev)
 
 
 #: the calibration set of each model (issue 25 item 3): the smallest that identifies it
-CALIBRATION_SETS = {"MCC": ("ISO", "TC"), "S": ("ISO", "TC"), "DM": ("ISO", "TC", "TE")}
+CALIBRATION_SETS = {"MCC": ("ISO", "TC"), "S": ("ISO", "TC"), "DM": ("ISO", "TC", "TE"),
+                    "DMX": ("ISO", "TC", "TE"), "DMXP": ("ISO", "TC", "TE")}
 #: what each calibration path identifies, for the report
 IDENTIFIES = {
     "MCC": "ISO loading: kappa, lambda (p-e_v); TC: M (critical state), nu, OCR (eta, e_v); "
@@ -344,6 +423,12 @@ IDENTIFIES = {
     "DM": "ISO: K (nu with G); TC: M, G0 (small-strain), h0, n_b, A0, n_d (eta, e_v); "
           "TE: c = M_e/M_c (the Lode parameter needs an extension test); "
           "CSL: the TC critical states of all four scenes",
+    "DMX": "as DM, and ISO: n_e (G, K ∝ p^n_e, the DEM's pressure dependence, measured); "
+           "TE curve (eta, e_v) with TC: c_nb (the Lode dependence of the peak, fitted); "
+           "z_max = 0 (no calibration path reverses the dilatancy)",
+    "DMXP": "as DMX, and n_p (A_d ∝ (p/p_a)^-n_p): h0, n_b, A0, n_d, c_nb, n_p shared by "
+            "the two pressures of one density, fitted to ISO + TC + TE of both (the "
+            "other pressure's paths are calibration paths too)",
 }
 #: S-surface shape measured by the S method on this scene (docs/calibration.md, seed 004
 #: scene, N = 1000, dense, 100 kPa: k = 1.68 [1.50, 1.95], n = 0.46 [0.40, 0.54])
@@ -367,21 +452,27 @@ def csl_from(tcs) -> "object":
             raise ValueError(f"CSL: the two critical states give lambda_c = {lam:.4g} <= 0 "
                              f"(e_c must fall with p; got e = {np.round(e, 4).tolist()})")
         return PowerCSL(float(e[0] + lam * x[0]), float(lam), 0.7)
-    return PowerCSL.fit(p, e, xi=0.7)
+    from .fits import fit_csl
+    fr = fit_csl(p, e, "power", xi=0.7, name="TC critical states")
+    return PowerCSL(float(fr.params["Gamma"]), float(fr.params["lam"]), 0.7)
 
 
 def fit_model(name: str, exps: dict, *, csl=None, max_nfev: int = 200, n_steps: int = 60,
-              known=None):
+              known=None, sibling=None):
     """Calibrate model ``name`` (one of ``CALIBRATION_SETS``) on its calibration paths
     taken from ``exps`` (path name → Experiment of one scene). Returns (params, info) with
     the simulate seam in info["simulate"]. ``known``: {"params": ...} of an earlier fit
-    of the same data (a cache): only the seam is rebuilt."""
+    of the same data (a cache): only the seam is rebuilt. ``sibling``: (scene name, its
+    experiments) of the same density at the other pressure, for DMXP (ValueError without)."""
     from .relations import phi_from_M, M_from_phi
     need = CALIBRATION_SETS[name]
     miss = [p for p in need if p not in exps]
     if miss:
         raise ValueError(f"{name}: calibration set {need} incomplete, missing {miss}"
                          + (" (the Lode parameter c needs the TE test)" if "TE" in miss else ""))
+    if name == "DMXP" and sibling is None:
+        raise ValueError("DMXP: give the other pressure of the same density (sibling=): "
+                         "n_p, the pressure dependence of the dilatancy, needs two")
     iso, tc = first_segment(exps["ISO"]), exps["TC"]
     if name in ("MCC", "S"):
         M = critical_state(tc)["eta"]
@@ -392,12 +483,34 @@ def fit_model(name: str, exps: dict, *, csl=None, max_nfev: int = 200, n_steps: 
         sim = _sim(name, n_steps=n_steps, dim=3, refine=2)
         n_params = 5 + (2 if name == "S" else 0)
         builder = lambda p, _n=name: build_model(_n, p)
-    elif name == "DM":
-        fixed = dm_constants(iso, tc, exps.get("TE"), csl)
-        fr = None if known else calibrate_dm([tc], fixed, max_nfev=max_nfev, n_steps=n_steps)
+    elif name == "DMXP":
+        sname, sexps = sibling
+        miss = [p for p in need if p not in sexps]
+        if miss:
+            raise ValueError(f"DMXP: the sibling scene {sname!r} lacks {miss}")
+        here = dm_constants(iso, tc, exps.get("TE"), csl, measured_exponent=True)
+        there = dm_constants(first_segment(sexps["ISO"]), sexps["TC"], sexps["TE"], csl,
+                             measured_exponent=True)
+        fixed = here
+        fr = None if known else calibrate_dmxp(
+            {"here": [tc, exps["TE"]], "there": [sexps["TC"], sexps["TE"]]},
+            {"here": here, "there": there}, max_nfev=max_nfev, n_steps=n_steps)
+        # one joint fit per density: the cache entry of the sibling's (same key) holds the
+        # shared parameters; the constants are this scene's own
+        src = known["params"] if known else fr.params
+        par = dict(here, **{k: float(src[k]) for k in DMXP_FREE})
+        sim = dm_simulator(n_steps, refine=2)
+        n_params = 18
+        builder = _dm_build
+    elif name in ("DM", "DMX"):
+        x = name == "DMX"
+        fixed = dm_constants(iso, tc, exps.get("TE"), csl, measured_exponent=x)
+        cal = [tc, exps["TE"]] if x else [tc]
+        fr = None if known else calibrate_dm(cal, fixed, max_nfev=max_nfev, n_steps=n_steps,
+                                             free=DMX_FREE if x else DM_FREE)
         par = dict(known["params"]) if known else dict(fr.params)
         sim = dm_simulator(n_steps, refine=2)
-        n_params = 15
+        n_params = 17 if x else 15
         builder = _dm_build
     elif name in STATE_MODELS:
         fixed = state_constants(name, iso, tc, csl)
@@ -417,12 +530,42 @@ def fit_model(name: str, exps: dict, *, csl=None, max_nfev: int = 200, n_steps: 
                      fixed={k: float(v) for k, v in fixed.items()}, identifies=IDENTIFIES[name])
 
 
-def _fit_key(m, exps, csl, max_nfev, n_steps):
+def unidentified(fr: FitResult, rel: float = 1.0) -> dict:
+    """The fitted parameters a calibration did not identify, each with the reason: "at
+    bound" (the optimum sits on the search range's edge, within 0.1 % of it), "no stderr"
+    (the covariance is singular there) or "stderr > value" (relative error above ``rel``)."""
+    raw = getattr(fr, "raw", None)
+    out = {}
+    if raw is None or not hasattr(raw, "params"):
+        return out
+    for k, p in raw.params.items():
+        if not p.vary:
+            continue
+        lo, hi = p.min, p.max
+        span = (hi - lo) if np.isfinite(lo) and np.isfinite(hi) else abs(p.value) or 1.0
+        se = fr.stderr.get(k)
+        if (np.isfinite(lo) and p.value - lo <= 1e-3 * span) or \
+                (np.isfinite(hi) and hi - p.value <= 1e-3 * span):
+            out[k] = "at bound"
+        elif se is None or not np.isfinite(se):
+            out[k] = "no stderr"
+        elif abs(se) > rel * abs(p.value):
+            out[k] = "stderr > value"
+    return out
+
+
+def _fit_key(m, exps, csl, max_nfev, n_steps, sibling=None):
     import hashlib
     h = hashlib.sha1(f"{m}|{max_nfev}|{n_steps}|{csl}".encode())
-    for p in CALIBRATION_SETS[m]:
-        if p in exps:
-            h.update(np.ascontiguousarray(exps[p].column("stress")).tobytes())
+    parts = []
+    for e in (exps,) + ((sibling,) if sibling is not None else ()):
+        g = hashlib.sha1()
+        for p in CALIBRATION_SETS[m]:
+            if p in e:
+                g.update(np.ascontiguousarray(e[p].column("stress")).tobytes())
+        parts.append(g.hexdigest())
+    for d in sorted(parts):  # a joint fit has one key whichever scene asks
+        h.update(d.encode())
     return h.hexdigest()[:16]
 
 
@@ -455,9 +598,14 @@ def virtual_lab_table(data: dict, models=("MCC", "S", "DM"), *, max_nfev: int = 
             import time as _t
             c0 = _t.process_time()
             key = _fit_key(m, exps, csl, max_nfev, n_steps)
+            sib = None
             try:
+                if m == "DMXP":
+                    sn = sibling_scene(sc, data)
+                    sib = (sn, data[sn])
+                    key = _fit_key(m, exps, csl, max_nfev, n_steps, data[sn])
                 par, info = fit_model(m, exps, csl=csl, max_nfev=max_nfev, n_steps=n_steps,
-                                      known=store.get(key))
+                                      known=store.get(key), sibling=sib)
             except ValueError as exc:
                 t["fit"][sc] = dict(error=str(exc) + (f"; {csl_err}" if csl_err else ""))
                 log(f"{m} {sc}: not calibrated: {exc}")
@@ -465,13 +613,18 @@ def virtual_lab_table(data: dict, models=("MCC", "S", "DM"), *, max_nfev: int = 
             t["n_params"] = info["n_params"]
             t["parameters"][sc] = par
             if key in store:
-                t["fit"][sc] = store[key]["fit"]
+                t["fit"][sc] = dict(store[key]["fit"], fixed=info["fixed"])
             else:
                 fr = info["fit"]
                 t["fit"][sc] = dict(success=bool(fr.success), message=fr.message,
                                     cpu_s=_t.process_time() - c0, fixed=info["fixed"],
                                     stderr={k: float(v) for k, v in fr.stderr.items()
-                                            if v is not None and np.isfinite(v)})
+                                            if v is not None and np.isfinite(v)},
+                                    unidentified=unidentified(fr))
+                if t["fit"][sc]["unidentified"]:
+                    log(f"{m} {sc}: not identified by {'+'.join(info['calibrated_on'])}: "
+                        + ", ".join(f"{k} ({v})" for k, v in
+                                    t["fit"][sc]["unidentified"].items()))
                 store[key] = dict(params=par, fit=t["fit"][sc])
                 if cache:
                     _Path(cache).write_text(_json.dumps(store, indent=1, default=float))

@@ -345,12 +345,17 @@ class ModelSpec:
     unless --fix/--free say otherwise; bounds: name -> (min, max) of the fit; physical:
     name -> (lo, hi, lo_open, hi_open) -- a 95 % interval reaching beyond is flagged, not
     printed; stress: parameters that are stresses (``--fix`` values in the programme's
-    unit); csl: None, "linear" (Cam-clay family: λ and M from end states) or "power"
-    (Li & Wang 1998: e_c0, λ_c at fixed ξ and M); initial(model, params, exp) ->
+    unit); csl: None, "linear" (Cam-clay family: λ and M from end states; with "xi"
+    among ``csl_names``, the state-parameter models, the power law where ξ > 0) or
+    "power" (Li & Wang 1998: e_c0, λ_c at fixed ξ and M); csl_names: which parameters
+    play M, the CSL's Gamma, lam, xi and its reference pressure p_ref;
+    initial(model, params, exp) ->
     (stress, statev); exporters: target -> function(params, **options) -> text;
     refusals: target -> why there is none; above: name -> other where the model needs
     name > other (λ > κ): fitted as other + d_name, d_name > 0, so the fit never steps
-    into parameter sets the model refuses (a wall of penalties stalls the minimiser)."""
+    into parameter sets the model refuses (a wall of penalties stalls the minimiser);
+    n_max: the most driver increments per test the convergence check tries
+    (:func:`choose_increments`; the refit at the fitted values may double it)."""
     name: str
     description: str
     build: Callable
@@ -365,6 +370,7 @@ class ModelSpec:
     exporters: dict = field(default_factory=dict)
     refusals: dict = field(default_factory=dict)
     above: dict = field(default_factory=dict)
+    n_max: int = 800
 
 
 MODELS: dict = {}
@@ -434,7 +440,7 @@ def _sand_defaults():
     d = DafaliasManzari()
     return {k: float(getattr(d, k)) for k in ("G0", "nu", "M", "c", "lam_c", "e_c0", "xi",
                                                "m", "h0", "c_h", "n_b", "A0", "n_d",
-                                               "z_max", "c_z", "p_a")}
+                                               "z_max", "c_z", "p_a", "n_e", "c_nb", "n_p")}
 
 
 def opensees_card(params: dict, e_init: float, units: str = "kPa", tag: int = 1,
@@ -452,6 +458,11 @@ def opensees_card(params: dict, e_init: float, units: str = "kPa", tag: int = 1,
     f = {"kPa": 1e3, "Pa": 1.0}.get(units)
     if f is None:
         raise ValueError(f"units must be 'kPa' or 'Pa', got {units!r}")
+    for k, paper in (("n_e", 0.5), ("c_nb", 1.0), ("n_p", 0.0)):
+        if float(params.get(k, paper)) != paper:
+            raise ValueError(f"{k} = {params[k]!r}: OpenSees' ManzariDafalias has the paper's "
+                             f"{k} = {paper:g} only (no card reproduces this fit); fix "
+                             f"{k}={paper:g} to export, or use --to json")
     if not (math.isfinite(e_init) and e_init > 0):
         raise ValueError(f"e_init = {e_init!r} must be > 0")
     rho = density if density is not None else 2.65 / (1 + e_init) * (1.0 if f == 1e3 else 1e3)
@@ -492,15 +503,83 @@ register(ModelSpec(
     dict(G0=(10.0, 2000.0), nu=(0.0, 0.49), M=(0.5, 2.0), c=(0.5, 1.0), lam_c=(1e-4, 0.3),
          e_c0=(0.3, 2.0), xi=(0.1, 1.0), m=(1e-3, 0.1), h0=(0.1, 50.0), c_h=(0.0, 1.0),
          n_b=(0.0, 5.0), A0=(0.01, 5.0), n_d=(0.0, 15.0), z_max=(0.0, 50.0),
-         c_z=(0.0, 5000.0)),
+         c_z=(0.0, 5000.0), n_e=(0.0, 0.95), c_nb=(0.2, 2.0), n_p=(-0.5, 1.0)),
     dict(G0=(0, None, True, True), nu=(0, 0.5, False, True), M=(0, None, True, True),
          c=(0, 1, True, False), lam_c=(0, None, True, True), e_c0=(0, None, True, True),
          xi=(0, 1, True, False), m=(0, None, True, True), h0=(0, None, True, True),
          c_h=(0, None, False, True), n_b=(0, None, False, True), A0=(0, None, False, True),
          n_d=(0, None, False, True), z_max=(0, None, False, True),
-         c_z=(0, None, False, True)),
-    stress=("p_a",), csl="power", csl_names=dict(Gamma="e_c0", lam="lam_c", xi="xi", M="M"),
+         c_z=(0, None, False, True), n_e=(0, 1, False, True), c_nb=(0, 2, True, False),
+         n_p=(-1, 1, False, False)),
+    stress=("p_a",), csl="power",
+    csl_names=dict(Gamma="e_c0", lam="lam_c", xi="xi", M="M", p_ref="p_a"),
     initial=_sand_initial, exporters={"opensees": _sand_opensees}))
+
+
+def _state_build(cls_name):
+    def build(p):
+        from grainlaw import constitutive as C
+        cls = getattr(C, cls_name)
+        # the model's own fields (a fit's dict also carries d_lam of lam = kappa + d_lam)
+        kw = {k: float(v) for k, v in p.items() if k in cls.BOUNDS}
+        if cls_name == "SCASM" and kw.get("M_e", 0.0) == 0.0:
+            kw["M_e"] = None                 # 0: M_e = M_c (the model's None)
+        return cls(**kw)
+    return build
+
+
+def _state_initial(model, params, exp):
+    pv = exp.provenance
+    if hasattr(model, "p_i_max"):            # Nor-Sand: OCR = p_i over the surface's
+        return model.initial_state(p0=pv["p0"], e0=pv["e0"], OCR=pv.get("ocr", 1.0))
+    return model.initial_state(p0=pv["p0"], e0=pv["e0"])
+
+
+def _state_defaults(cls_name):
+    from grainlaw import constitutive as C
+    d = {k: float(v) for k, v in getattr(C, cls_name)().parameters().items()}
+    if cls_name == "SCASM":
+        d["M_e"] = 0.0
+    return d
+
+
+_STATE_REFUSE = ("OpenSees has no {name} material (its nDMaterial library holds "
+                 "ManzariDafalias, PM4Sand, ... but neither Nor-Sand nor S/CASM), so no "
+                 "card is shown to reproduce the fit; use --to json")
+#: fit bounds and physical bounds shared by the two state-parameter models (CSL, ν)
+_STATE_BOUNDS = dict(nu=(0.0, 0.49), Gamma=(0.3, 3.0), lam=(1e-4, 0.5), xi=(0.0, 1.0))
+_STATE_PHYS = dict(nu=(0, 0.5, False, True), Gamma=(0, None, True, True),
+                   lam=(0, None, True, True), xi=(0, 1, False, False))
+_STATE_CSL = dict(Gamma="Gamma", lam="lam", xi="xi", p_ref="p_ref")
+#: the state models' returns are first order in the increment (H and G taken at its
+#: start) and cheap, so their convergence check may go on to many more increments than
+#: the sand model's (the measured d(n, 2n): docs/lab_tests.md, "How a fit runs")
+_STATE_N_MAX = dict(norsand=12800, casm=6400)
+
+register(ModelSpec(
+    "norsand", "Nor-Sand (Jefferies 1993), state parameter psi = e - e_c(p)",
+    _state_build("NorSand"), _state_defaults("NorSand"),
+    ("M_tc", "chi_i", "H0", "I_r", "Gamma", "lam"),
+    dict(_STATE_BOUNDS, M_tc=(0.5, 2.0), chi_i=(0.5, 15.0), H0=(5.0, 5000.0),
+         Hy=(0.0, 1e4), I_r=(20.0, 5000.0)),
+    dict(_STATE_PHYS, M_tc=(0, None, True, True), chi_i=(0, None, True, True),
+         H0=(0, None, True, True), Hy=(0, None, False, True), I_r=(0, None, True, True)),
+    stress=("p_ref",), csl="linear", csl_names=dict(_STATE_CSL, M="M_tc"),
+    initial=_state_initial, refusals={"opensees": _STATE_REFUSE.format(name="Nor-Sand")},
+    n_max=_STATE_N_MAX["norsand"]))
+
+register(ModelSpec(
+    "casm", "S/CASM: seed 000 S surface with CASM's state-parameter spacing (Yu 1998)",
+    _state_build("SCASM"), _state_defaults("SCASM"),
+    ("M_c", "psi_ref", "kappa", "nu", "Gamma", "lam"),
+    dict(_STATE_BOUNDS, k=(0.05, 5.0), n=(0.05, 0.95), M_c=(0.5, 2.0), M_e=(0.0, 2.0),
+         psi_ref=(1e-3, 0.9), kappa=(1e-4, 0.2)),
+    dict(_STATE_PHYS, k=(0, None, True, True), n=(0, 1, True, True),
+         M_c=(0, None, True, True), M_e=(0, None, False, True),
+         psi_ref=(0, 1, True, True), kappa=(0, None, True, True)),
+    stress=("p_ref",), csl="linear", csl_names=dict(_STATE_CSL, M="M_c"),
+    initial=_state_initial, above=dict(lam="kappa"),
+    refusals={"opensees": _STATE_REFUSE.format(name="S/CASM")}, n_max=_STATE_N_MAX["casm"]))
 
 
 # ============================================================================ simulate
@@ -563,7 +642,7 @@ def data_resolution(exp: Experiment) -> float:
 
 
 def choose_increments(spec: ModelSpec, params: dict, experiments, n0: int = 50,
-                      n_max: int = 800) -> dict:
+                      n_max: Optional[int] = None) -> dict:
     """The driver's increments per test by a convergence check: n doubles from ``n0``;
     d(n) is the largest scaled difference (the residuals' scales) between the model's
     curves at n and 2n at the data's abscissae, and the discretisation error of the n run
@@ -571,9 +650,11 @@ def choose_increments(spec: ModelSpec, params: dict, experiments, n0: int = 50,
     differences, with ρ = d(n/2)/d(n) the observed ratio (ρ = 2, first order, at the
     first level; measured: ≈ 2 for the Cam-clay family's backward Euler, ≈ 3 for the sand
     model's substepping). The first n with e(n) below the data's resolution
-    (:func:`data_resolution`) is taken, or the last before ``n_max``. Returns {"n_steps",
+    (:func:`data_resolution`) is taken, or the last before ``n_max`` (default the model's
+    ``ModelSpec.n_max``). Returns {"n_steps",
     "error" (e(n)), "difference" (d(n)), "resolution", "converged", "per_test"}."""
     res = min(data_resolution(e) for e in experiments)
+    n_max = spec.n_max if n_max is None else n_max
     n, d_prev = n0, None
     while True:
         per = {}
@@ -623,12 +704,23 @@ def critical_closeness(exp: Experiment) -> dict:
     return out
 
 
-def fit_end_states(spec: ModelSpec, experiments, xi: float) -> dict:
-    """M (``fits.fit_M``) and the CSL (``fits.fit_csl``: linear Γ − λ ln p for the
-    Cam-clay family, Li & Wang power law at fixed ξ for the sand model) from the end
-    states (mean of the last 5 rows) of the shear tests; with each test's closeness to
-    critical (:func:`critical_closeness`). Fewer than 2 (M) or 3 (CSL) shear tests:
-    nothing is fitted and the entry says why."""
+def _csl_kind(spec: ModelSpec, xi: float) -> Optional[str]:
+    """The CSL form of ``spec`` at exponent ``xi``: the state-parameter models' flat CSL
+    fields are linear in ln p at ξ = 0 and Li & Wang's power law at ξ > 0."""
+    if spec.csl == "linear" and "xi" in spec.csl_names and xi > 0:
+        return "power"
+    return spec.csl
+
+
+def fit_end_states(spec: ModelSpec, experiments, xi: float,
+                   p_ref: Optional[float] = None) -> dict:
+    """M (``fits.fit_M``) and the CSL (``fits.fit_csl``: linear Γ − λ ln(p/p_ref) for the
+    Cam-clay family and the state-parameter models at ξ = 0, Li & Wang's power law
+    Γ − λ (p/p_ref)^ξ at fixed ξ for the sand model and the state models at ξ > 0;
+    ``p_ref`` (Pa) the model's reference pressure, default that of ``fits.fit_csl``) from
+    the end states (mean of the last 5 rows) of the shear tests; with each test's
+    closeness to critical (:func:`critical_closeness`). Fewer than 2 (M) or 3 (CSL) shear
+    tests: nothing is fitted and the entry says why."""
     shear = [e for e in experiments if e.provenance["kind"] not in ("isotropic", "oedometer")]
     close = {e.name: critical_closeness(e) for e in shear}
     ends = {e.name: {c: float(np.mean(np.asarray(e.column(c), float)[-5:]))
@@ -644,8 +736,10 @@ def fit_end_states(spec: ModelSpec, experiments, xi: float) -> dict:
     if spec.csl and len(shear) >= 3:
         p = np.array([ends[e.name]["p"] for e in shear])
         e_ = np.array([ends[e.name]["e"] for e in shear])
-        out["csl"] = fit_csl(p, e_, kind=spec.csl, xi=xi if spec.csl == "power" else None,
-                             name="end states")
+        kind = _csl_kind(spec, xi)
+        ref = {} if p_ref is None else {"p_a" if kind == "power" else "p_ref": p_ref}
+        out["csl"] = fit_csl(p, e_, kind=kind, xi=xi if kind == "power" else None,
+                             name="end states", **ref)
     elif spec.csl:
         out["csl_skipped"] = f"{len(shear)} shear test(s); the CSL needs >= 3"
     return out
@@ -775,7 +869,8 @@ def fit_programme(experiments, model: str = "mcc", *, fix: Optional[dict] = None
     stage1 = [k for k in (cslmap.get("M"), cslmap.get("lam"), cslmap.get("Gamma"))
               if k and k in fr]
     if end_states and stage1:
-        es = fit_end_states(spec, exps, xi=params.get("xi", 0.7))
+        es = fit_end_states(spec, exps, xi=params.get(cslmap.get("xi"), 0.7),
+                            p_ref=params.get(cslmap.get("p_ref")))
         used = {}
         if "M" in es and cslmap.get("M") in fr and es["M"].success:
             used[cslmap["M"]] = es["M"]["M"]
@@ -857,7 +952,7 @@ def fit_programme(experiments, model: str = "mcc", *, fix: Optional[dict] = None
             rho = inc.get("ratio", 2.0)
             chk["error"] = chk["difference"] * rho / (rho - 1) if rho > 1 else math.inf
             inc["error_at_fit"] = chk["error"]
-            if chk["error"] > inc["resolution"] and 2 * inc["n_steps"] <= 1600:
+            if chk["error"] > inc["resolution"] and inc["n_steps"] <= spec.n_max:
                 say(f"increments: {inc['n_steps']} not converged at the fitted values "
                     f"(error {chk['error']:.2g}); refitting with {2 * inc['n_steps']}")
                 inc["n_steps"] *= 2
@@ -998,7 +1093,9 @@ def export_card(doc: dict, to: str, **options) -> str:
             options["e_init"] = float(tests[cal[0]]["e0"])
         return spec.exporters[to](doc["parameters"], **options)
     if to in spec.refusals:
-        raise ValueError(spec.refusals[to])
+        have = [n for n, m in MODELS.items() if to in m.exporters]
+        raise ValueError(f"{spec.refusals[to]} (--to {to} is supported for: "
+                         f"{', '.join(have) or 'no model'})")
     raise ValueError(f"--to {to!r}: no exporter for model {doc['model']!r} (allowed: json"
                      + "".join(f", {k}" for k in spec.exporters) + ")")
 

@@ -28,17 +28,12 @@ __all__ = ["combine_power_laws", "M_from_phi", "phi_from_M", "phi_from_ratio",
            "q_occ", "q_surface", "eta_cs_s_surface", "shape_distance"]
 
 
-def _check(name, v, lo=-math.inf, hi=math.inf):
-    """Open range (lo, hi): ``constitutive.conventions.check_range``."""
-    return check_range(name, v, lo, hi, lo_open=True, hi_open=True)
-
-
 def combine_power_laws(k1: float, n1: float, k2: float, n2: float) -> tuple[float, float]:
     """[000] eqs. (5)→(6): from ΔS_p/S0 = k1 (p_x/p − 1)^n1 and ΔS_q/S0 = k2 (q/p)^n2,
     ΔS_p = ΔS_q gives q/p = k (p_x/p − 1)^n with k = (k1/k2)^(1/n2), n = n1/n2.
     All four > 0 (k1, k2 in the same unit; they cancel)."""
-    k1, n1 = _check("k1", k1, 0), _check("n1", n1, 0)
-    k2, n2 = _check("k2", k2, 0), _check("n2", n2, 0)
+    k1, n1, k2, n2 = (check_range(name, v, 0, math.inf, lo_open=True, hi_open=True)
+                      for name, v in (("k1", k1), ("n1", n1), ("k2", k2), ("n2", n2)))
     return (k1 / k2) ** (1.0 / n2), n1 / n2
 
 
@@ -48,7 +43,7 @@ def M_from_phi(phi_deg: float, mode: str = "compression") -> float:
     mode "compression": M = 6 sin φ/(3 − sin φ) ([000] §5.2); "extension":
     M = 6 sin φ/(3 + sin φ) (both ``constitutive.csl.stress_ratio_from_angle``);
     "2d": M = 2 sin φ (seed 001 invariants)."""
-    phi = _check("phi (degrees)", phi_deg, 0, 90)
+    phi = check_range("phi (degrees)", phi_deg, 0, 90, lo_open=True, hi_open=True)
     if mode == "2d":
         return 2 * math.sin(math.radians(phi))
     if mode not in ("compression", "extension"):
@@ -59,7 +54,7 @@ def M_from_phi(phi_deg: float, mode: str = "compression") -> float:
 def phi_from_M(M: float, mode: str = "compression") -> float:
     """Inverse of :func:`M_from_phi` (degrees); ``constitutive.csl.friction_angle`` for
     the triaxial modes, sin φ = M/2 in 2D (0 < M < 2)."""
-    M = _check("M", M, 0)
+    M = check_range("M", M, 0, math.inf, lo_open=True, hi_open=True)
     if mode == "2d":
         if M >= 2:
             raise ValueError(f"M = {M} is outside its allowed range (0, 2) in 2D")
@@ -70,7 +65,8 @@ def phi_from_M(M: float, mode: str = "compression") -> float:
 def phi_from_ratio(ratio: float) -> float:
     """Mobilised friction angle (degrees) from σ1/σ3 ≥ 1: sin φ = (R − 1)/(R + 1)
     (``constitutive.csl.friction_angle``)."""
-    return float(_csl.friction_angle(ratio=_check("sigma1/sigma3", ratio, 0)))
+    ratio = check_range("sigma1/sigma3", ratio, 0, math.inf, lo_open=True, hi_open=True)
+    return float(_csl.friction_angle(ratio=ratio))
 
 
 def csl_power(p, Gamma: float, lam: float, xi: float, p_a: float):
@@ -110,7 +106,9 @@ def q_surface(kind: str, p, px: float, **par):
 def eta_cs_s_surface(k: float, n: float) -> float:
     """Stress ratio where the associated S surface has dq/dp = 0 — its critical state:
     p_x/p = 1/(1 − n), η = k (n/(1 − n))^n (constitutive.SSurface.eta_cs)."""
-    return _check("k", k, 0) * (_check("n", n, 0, 1) / (1 - n)) ** n
+    k = check_range("k", k, 0, math.inf, lo_open=True, hi_open=True)
+    n = check_range("n", n, 0, 1, lo_open=True, hi_open=True)
+    return k * (n / (1 - n)) ** n
 
 
 def shape_distance(a: dict, b: dict, n_points: int = 400, normalise: bool = True) -> float:

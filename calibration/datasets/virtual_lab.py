@@ -59,6 +59,11 @@ UNDRAINED = ("CVC", "CVE")
 STRAIN = 0.25
 N_PRODUCTION = 1000
 SEEDS = (1, 2, 3)
+#: the compaction's time step of the shipped dataset, as a fraction of the critical step
+#: (``prepare``'s prep_safety): it was made when frictionless compactions ran at 0.5
+#: (``PREP_SAFETY`` is 0.7 since 2026-12-22); pinned so that the command regenerates the
+#: shipped samples bit for bit (frictional ones keep the test's step either way)
+PREP_SAFETY = 0.5
 #: the reduced size the tests run: 150 spheres, two seeds, 2 % strain, four paths, two
 #: scenes (two mean stresses, so that a CSL slope is identified)
 SMALL = dict(n=150, seeds=(1, 2), strain=0.02, paths=("ISO", "TC", "TE", "CVC"),
@@ -201,6 +206,8 @@ def generate(out=DEFAULT_OUT, *, n: int = N_PRODUCTION, seeds=SEEDS, strain: flo
     man = json.loads(mf.read_text()) if mf.exists() else {}
     man.setdefault("runs", {})
     man.setdefault("samples", {})
+    if "provenance" in man:  # an earlier invocation's, kept: the dataset is made in parts
+        man.setdefault("provenance_history", []).append(man["provenance"])
     man["provenance"] = dict(git_revision=_git("rev-parse", "HEAD"),
                              git_dirty=bool(_git("status", "--porcelain")),
                              command=command or " ".join(sys.argv),
@@ -231,7 +238,8 @@ def generate(out=DEFAULT_OUT, *, n: int = N_PRODUCTION, seeds=SEEDS, strain: flo
             s = Sample.load(f)
         else:
             t = time.process_time()
-            s = prepare(n=n, dim=3, p0=p0, mu_prep=mu_prep, mu=0.5, seed=seed)
+            s = prepare(n=n, dim=3, p0=p0, mu_prep=mu_prep, mu=0.5, seed=seed,
+                        prep_safety=PREP_SAFETY if mu_prep == 0 else None)
             s.save(f)
             man["samples"][f"{sc}/n{n}_s{seed}"] = dict(e0=s.e0, Z0=s.meta.get("Z0"),
                                                        cpu_s=time.process_time() - t)

@@ -2,7 +2,7 @@
 a thin layer over :mod:`grainlaw.calibration.lab` (docs/lab_tests.md).
 
     grainlaw fit PROGRAMME.toml --model sand --out DIR [--fix G0=125,nu=0.05] [--free h0,A0]
-                 [--tests D1,D2]
+                 [--tests D1,D2] [--increments N]
     grainlaw predict DIR/parameters.json PROGRAMME.toml --out DIR2
     grainlaw export DIR/parameters.json --to opensees|json [--units kPa|Pa] [--e-init E]
 
@@ -46,6 +46,17 @@ def _kv(text, opt):
     return out
 
 
+def _positive_int(text):
+    import argparse
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if not 1 <= v <= 100000:
+        raise argparse.ArgumentTypeError(f"{text!r} must be an integer in [1, 100000]")
+    return v
+
+
 def _names(text):
     return [s.strip() for s in text.split(",") if s.strip()] if text else None
 
@@ -85,8 +96,8 @@ def _do_fit(args):
     out.mkdir(parents=True, exist_ok=True)
     fit = lab.fit_programme(exps, args.model, fix=fix, free=_names(args.free),
                             tests=_names(args.tests), stress_unit=unit,
-                            max_nfev=args.max_nfev, progress=None if not args.quiet else
-                            (lambda s: None))
+                            n_steps=args.increments, max_nfev=args.max_nfev,
+                            progress=None if not args.quiet else (lambda s: None))
     lab.write_parameters(fit, out / "parameters.json")
     pngs = []
     n = fit.increments["n_steps"]
@@ -216,6 +227,9 @@ def add_fit_commands(subparsers):
     f.add_argument("--tests", default=None, metavar="ID,...",
                    help="calibrate on these tests only (the others are predicted)")
     f.add_argument("--max-nfev", type=int, default=300, help="most fit evaluations")
+    f.add_argument("--increments", type=_positive_int, default=None, metavar="N",
+                   help="driver increments per test (default: chosen by a convergence "
+                   "check against the data's resolution, reported)")
     f.add_argument("--quiet", action="store_true", help="no progress lines")
     f.add_argument("--debug", action="store_true", default=argparse.SUPPRESS)
     f.set_defaults(func=_do_fit)

@@ -62,6 +62,23 @@ def child(out: str) -> None:
         ok = r.status == 0
         res[f"{integ}_stress"], res[f"{integ}_statev"] = r.stress[ok], r.statev[ok]
         res[f"{integ}_ddsdde"], res[f"{integ}_status"] = r.ddsdde[ok], r.status
+    # the state-parameter models and the sand model with its extensions (a cold Nor-Sand
+    # fit once differed from a warm one in the fourth digit of chi_i)
+    import dataclasses
+    from grainlaw.constitutive.norsand import NorSand
+    from grainlaw.constitutive.casm import SCASM
+    from grainlaw.constitutive.sand import TOYOURA
+    for name, m in (("norsand", NorSand()), ("casm", SCASM()),
+                    ("sand", dataclasses.replace(TOYOURA, n_e=0.2, c_nb=0.7, n_p=0.2))):
+        s0, v0 = m.initial_state(p0=100e3, e0=0.7)
+        n = 500
+        sg = np.tile(s0, (n, 1)) * (1 + 0.05 * rng.uniform(-1, 1, (n, 6)))
+        sg[:, 3:] = 5e3 * rng.uniform(-1, 1, (n, 3))
+        r = update_batch(sg, np.tile(v0, (n, 1)), 1e-4 * rng.normal(size=(n, 6)), m,
+                         convention="soil", check=False)
+        ok = r.status == 0
+        res[f"{name}_stress"], res[f"{name}_statev"] = r.stress[ok], r.statev[ok]
+        res[f"{name}_status"] = r.status
     # the DEM: a small seed 000 sample and a short constant-p run
     s = prepare(n=50, seed=3, **SCENE_000)
     res["dem_sample_pdat"] = np.array(s.sim.state.pdat, copy=True)
@@ -94,7 +111,8 @@ def test_cold_and_warm_cache_give_identical_numbers(tmp_path):
     assert any(cache.rglob("*.nbi")), "the cold run filled no cache"
     warm = _run_child(tmp_path, cache, "warm")
     assert sorted(cold) == sorted(warm)
-    assert {"fit_params", "implicit_stress", "explicit_stress", "dem_p"} <= set(cold)
+    assert {"fit_params", "implicit_stress", "explicit_stress", "dem_p", "norsand_stress",
+            "casm_stress", "sand_stress"} <= set(cold)
     for k in cold:
         assert np.array_equal(cold[k], warm[k], equal_nan=True), (k, cold[k], warm[k])
 

@@ -148,3 +148,18 @@ def test_dem_result_written_in_programme_form_reads_back(tmp_path):
     assert e.column("q") == pytest.approx(R.series["q"])
     assert e.column("ea") == pytest.approx(R.axial_strain)
     assert e.column("e") == pytest.approx(R.series["e"])
+
+
+def test_sand_extensions_are_parameters_and_block_the_opensees_card():
+    """n_e and c_nb of the sand model can be fitted or fixed like any parameter; a card for
+    OpenSees' ManzariDafalias (which has the paper's 1/2 and 1) is refused when they differ."""
+    spec = lab.MODELS["sand"]
+    assert spec.defaults["n_e"] == 0.5 and spec.defaults["c_nb"] == 1.0
+    card = lab.opensees_card(dict(spec.defaults), 0.8)
+    assert card.splitlines()[-1].startswith("nDMaterial ManzariDafalias")
+    assert spec.defaults["n_p"] == 0.0
+    for k, v in (("n_e", 0.1), ("c_nb", 0.7), ("n_p", 0.2)):
+        with pytest.raises(ValueError, match=f"{k} = {v}.*--to json"):
+            lab.opensees_card(dict(spec.defaults, **{k: v}), 0.8)
+    m = spec.build(dict(spec.defaults, n_e=0.1, c_nb=0.7))
+    assert (m.n_e, m.c_nb) == (0.1, 0.7)

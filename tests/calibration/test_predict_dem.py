@@ -63,7 +63,7 @@ def test_predict_dem_small_every_key(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     j = json.loads(r.stdout.strip().splitlines()[-1])
     assert set(j) >= {"models", "best", "worst", "targets"}
-    assert set(j["models"]) == {"MCC", "S", "DM", "NorSand", "CASM"}
+    assert set(j["models"]) == {"MCC", "S", "DM", "DMX", "DMXP", "NorSand", "CASM"}
     assert j["best"] in j["models"]
     for name, m in j["models"].items():
         assert isinstance(m["n_params"], int) and m["n_params"] >= 4, name
@@ -81,3 +81,11 @@ def test_predict_dem_small_every_key(tmp_path):
             assert err["calibration"] == (path in m["calibrated_on"])
     assert "TE" in j["models"]["DM"]["calibrated_on"]
     assert j["models"]["DM"]["paths"]["dense100/TE"]["calibration"] is True
+    # DMX: the DEM's elastic exponent is measured (a number in [0, 1)), c_nb fitted
+    for sc, par in j["models"]["DMX"]["parameters"].items():
+        assert 0.0 <= par["n_e"] < 1.0 and 0.2 <= par["c_nb"] <= 2.0, sc
+    assert j["models"]["DMX"]["n_params"] == j["models"]["DM"]["n_params"] + 2
+    # DMXP: one joint fit per density, the shared parameters equal in both scenes
+    dp = j["models"]["DMXP"]["parameters"]
+    assert all(dp["dense100"][k] == dp["dense400"][k] for k in ("h0", "n_b", "A0", "n_d", "c_nb", "n_p"))
+    assert dp["dense100"]["n_e"] != dp["dense400"]["n_e"]

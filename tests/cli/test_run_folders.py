@@ -146,7 +146,10 @@ def test_two_commands_on_one_folder_one_runs(tmp_path, seeds):
     """Started together: exactly one runs to the end, the other names the holder's pid and
     exits 2 before it writes anything; the folder is the winner's alone."""
     out = tmp_path / "shared"
-    cmd = ["dem", "triaxial", "--n", "60", "--path", "AE", "--strain", "0.03",
+    # 300 spheres: the winner holds the folder for ~3 s after its imports, so that the
+    # other still finds it held when a busy machine starts it a second or two later (with
+    # 60 spheres, ~1.5 s: seen once to let the second start after the first had finished)
+    cmd = ["dem", "triaxial", "--n", "300", "--path", "AE", "--strain", "0.03",
            "--no-progress", "--snapshots", "0,0.01,0.03", "--out", out]
     a = _spawn(*cmd, "--seed", seeds[0])
     b = _spawn(*cmd, "--seed", seeds[1])
