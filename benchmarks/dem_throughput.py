@@ -25,6 +25,27 @@ With ``--threads`` ≥ 2 it also reports ``latency_ns``: the time to hand a cach
 between the first two CPUs, just before and after the best window (``two_threads.py``
 explains why a two-thread figure means little without it).
 
+``--reorder auto|on|off`` sets the engine's reordering of its rows along a Morton curve
+(``Simulation(reorder=...)``; auto: on from ``REORDER_MIN_PARTICLES`` spheres), also for a
+loaded packing (a packing made by an older tree carries no setting); ``reorders`` counts
+them. ``--shear-strain X`` first shears the packing to axial strain X at 10× the timed
+rate (μ = 0.5, the same servo), so that the timed steps run on an order the shear has
+decayed (issue 28: "also after 30 % shear strain"); ``pre_shear_steps`` and
+``pre_shear_cpu_s`` report it.
+
+``--orthogonal`` compacts with the normal stresses servoed only (``compact(...,
+shear_free=False)``), so that the cell stays the initial rectangular box, which LIGGGHTS'
+periodic box can hold (the default compaction shears the cell by up to ~1 %); it is cached
+apart, and ``peer_speed.py`` times it in all three codes.
+
+``--shuffle`` times the packing with its rows in a random order (a new ``Simulation``
+with ``sort=False`` on the same positions, radii and velocities; no contact history): the
+order the reordering is there to repair, for ``--reorder on`` against ``off``.
+
+``window_start`` and ``window_end`` give the scene's state just before the first and after
+the last timed window (force-carrying contacts, mean stress p = tr σ / 3 and q = σ11 − σ22,
+kPa; taken outside the windows): ``peer_speed.py`` compares them with Yade's and LIGGGHTS'.
+
 Prints one JSON line. Compilation (or loading from the Numba cache) is excluded from the
 timed window and reported as ``compile_s``. The compacted packing is cached under
 ``--cache`` (default benchmarks/.cache, keyed by the digest of ``dem/lab/packing.py`` and
@@ -43,6 +64,21 @@ import time
 from pathlib import Path
 
 
+def packing_path(cache, dim: int, n: int, seed: int, orthogonal: bool = False) -> Path:
+    """Where the compacted packing of (dim, n, seed) is cached (``orthogonal``: the one
+    compacted with ``--orthogonal``)."""
+    # keyed by the sources of generation and compaction too: a packing made by other code
+    # is another scene (seed 1 compacted by three versions: 2.975, 3.187, 3.236 pairs per
+    # particle; round-off alone sends a compaction elsewhere)
+    import hashlib
+    import grainlaw.dem.lab.packing as _packing
+    import grainlaw.dem.lab.samples as _samples
+    tag = hashlib.sha1(Path(_packing.__file__).read_bytes()
+                       + Path(_samples.__file__).read_bytes()).hexdigest()[:8]
+    rect = "_rect" if orthogonal else ""
+    return Path(cache) / f"peritriax_d{dim}_n{n}_s{seed}{rect}_{tag}.npz"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=2000)
@@ -59,8 +95,20 @@ def main(argv=None):
     ap.add_argument("--packing", default=None,
                     help="time this compacted packing (an engine checkpoint .npz, e.g. another "
                          "tree's cached one) instead of the cached or newly compacted one")
+    ap.add_argument("--reorder", default="auto", choices=("auto", "on", "off"),
+                    help="the engine's Morton reordering of its rows (default: the engine's)")
+    ap.add_argument("--shear-strain", type=float, default=0.0,
+                    help="shear to this axial strain (at 10x the rate) before the timed steps")
+    ap.add_argument("--shuffle", action="store_true",
+                    help="time the packing with its rows in a random order (sort=False)")
+    ap.add_argument("--orthogonal", action="store_true",
+                    help="compact with the normal stresses servoed only (shear_free=False): the "
+                         "cell stays the initial rectangular box (the packing peer_speed.py "
+                         "gives Yade and LIGGGHTS); cached apart")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    if not (0.0 <= args.shear_strain < 0.6):
+        raise SystemExit(f"--shear-strain must be in [0, 0.6), got {args.shear_strain}")
     os.environ.setdefault("NUMBA_NUM_THREADS", str(max(args.threads, 1)))
 
     import numba
@@ -69,21 +117,17 @@ def main(argv=None):
     from grainlaw.dem.lab.samples import compact
     from grainlaw.dem.engine import layout as L
     from grainlaw.dem.engine.simulation import DEFAULT_SKIN_FRACTION
+    from grainlaw.dem.engine import simulation as _simmod
+    reorder = {"on": True, "off": False}.get(args.reorder,
+                                              args.n >= getattr(_simmod, "REORDER_MIN_PARTICLES",
+                                                                10**12))
 
     numba.set_num_threads(args.threads)
     kn = 1e5 if args.dim == 3 else 1e8
     law = ContactLaw(LinearNormal(kn=kn), CoulombTangential(mu=0.0, ks=0.75 * kn))
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
-    # keyed by the sources of generation and compaction too: a packing made by other code
-    # is another scene (seed 1 compacted by three versions: 2.975, 3.187, 3.236 pairs per
-    # particle; round-off alone sends a compaction elsewhere)
-    import hashlib
-    import grainlaw.dem.lab.packing as _packing
-    import grainlaw.dem.lab.samples as _samples
-    tag = hashlib.sha1(Path(_packing.__file__).read_bytes()
-                       + Path(_samples.__file__).read_bytes()).hexdigest()[:8]
-    ck = cache / f"peritriax_d{args.dim}_n{args.n}_s{args.seed}_{tag}.npz"
+    ck = packing_path(cache, args.dim, args.n, args.seed, args.orthogonal)
     if args.packing is not None:
         ck = Path(args.packing)
         if not ck.is_file():
@@ -99,14 +143,31 @@ def main(argv=None):
         dt = 1.5076e-6 if args.dim == 3 else None
         sim = Simulation(parts, cell, law, local_damping=0.2, dt=dt, threads=args.threads,
                          servo=ServoSettings(gain=0.05, max_rate=2.0))
+        if hasattr(sim, "set_reorder"):
+            sim.set_reorder(reorder)
         sim.run(1)
         tc = time.perf_counter()
         cpu = time.process_time()
-        compaction_steps = compact(sim, 100e3, tol_stress=0.005, tol_unbalanced=0.01)
+        compaction_steps = compact(sim, 100e3, tol_stress=0.005, tol_unbalanced=0.01,
+                                   shear_free=not args.orthogonal)
         compaction_s = time.perf_counter() - tc
         compaction_cpu_s = time.process_time() - cpu
         sim.save_checkpoint(ck)
     compile_s = time.perf_counter() - t0 - (compaction_s or 0.0)
+    if args.shuffle:
+        import numpy as np
+        from grainlaw.dem import Particles
+        perm = np.random.default_rng(args.seed).permutation(sim.n)
+        p = Particles(sim.dim, sim.positions[perm], sim.radius[perm],
+                      sim.particles.density[perm], sim.velocities[perm],
+                      sim.angular_velocities[perm])
+        kw = {"reorder": reorder} if hasattr(sim, "set_reorder") else {}
+        sim = Simulation(p, sim.cell, law, local_damping=0.2, dt=sim.dt, threads=args.threads,
+                         sort=False, **kw)
+        sim.control_isotropic(100e3)
+        sim.run(1)
+    if hasattr(sim, "set_reorder"):
+        sim.set_reorder(reorder)
     skin = DEFAULT_SKIN_FRACTION if args.skin is None else args.skin
     sim.skin = skin * float(sim.radius.mean())
     sim.state.acc[L.A_REBUILD] = 1.0
@@ -117,6 +178,18 @@ def main(argv=None):
     sim.control(strain_rate={"11": 3.07}, stress=lateral,
                 servo=ServoSettings(gain=0.05, max_rate=20.0))
     sim.run(1)  # the kernel variant for this thread count, compiled outside the window
+    pre_steps = pre_cpu = None
+    if args.shear_strain > 0:
+        sim.control(strain_rate={"11": 30.7}, stress=lateral,
+                    servo=ServoSettings(gain=0.05, max_rate=20.0))
+        c = time.process_time()
+        s0 = sim.step
+        sim.run(10_000_000, until=("strain", "11", args.shear_strain))
+        pre_steps, pre_cpu = sim.step - s0, round(time.process_time() - c, 2)
+        sim.control(strain_rate={"11": 3.07}, stress=lateral,
+                    servo=ServoSettings(gain=0.05, max_rate=20.0))
+        sim.run(1)
+    state_start = _scene_state(sim)
     best = float("inf")
     reb0 = int(sim.state.acc[L.A_NREB])
     cpu_best = float("inf")
@@ -139,6 +212,7 @@ def main(argv=None):
         if wall < best:
             best = wall
             latency = None if probe is None else [lat0, probe()]
+    state_end = _scene_state(sim)
     coord = sim.coordination()
     nbytes = sum(a.nbytes for a in sim.state.as_dict().values())
     out = {
@@ -157,9 +231,14 @@ def main(argv=None):
         "compaction_steps": compaction_steps,
         "q_kpa": round((sim.stress[0, 0] - sim.stress[1, 1]) / 1e3, 2),
         "threading": sim.threading(),
+        "reorders": getattr(sim, "reorders", None),
+        "reorder": reorder if hasattr(sim, "set_reorder") else None,
+        "shear_strain": args.shear_strain, "shuffle": args.shuffle, "pre_shear_steps": pre_steps,
+        "pre_shear_cpu_s": pre_cpu, "load": round(os.getloadavg()[0], 2),
         # ns to hand a cache line between the first two CPUs, before and after the best
         # window (threads >= 2 and a C compiler; see two_threads.py)
         "latency_ns": latency or None,
+        "window_start": state_start, "window_end": state_end,
     }
     if args.clumps:
         out.update(_clump_scene(args, cache, out["particle_steps_per_s"],
@@ -169,6 +248,16 @@ def main(argv=None):
     else:
         for k, v in out.items():
             print(f"{k:>22}: {v}")
+
+
+def _scene_state(sim) -> dict:
+    """Force-carrying contacts and the contact stress's p = tr σ / dim and q = σ11 − σ22,
+    kPa (compression positive), of the last step."""
+    s = sim.stress
+    d = sim.dim
+    return {"contacts": int(sim.coordination()["contacts"]),
+            "p_kpa": round(float(sum(s[i, i] for i in range(d))) / d / 1e3, 4),
+            "q_kpa": round(float(s[0, 0] - s[1, 1]) / 1e3, 4)}
 
 
 def _clump_scene(args, cache, sphere_rate, sphere_cpu_rate):

@@ -1,7 +1,7 @@
 """Held-out prediction of the DEM virtual laboratory (issue 25 item 4).
 
     NUMBA_NUM_THREADS=1 python benchmarks/predict_dem.py --json [--small] [--root DIR]
-        [--scenes dense100,loose100,...] [--models MCC,S,DM] [--max-nfev 200]
+        [--scenes dense100,loose100,...] [--models MCC,S,DM,DMX] [--max-nfev 200]
 
 Reads the seed-averaged DEM experiments of ``grainlaw.calibration.datasets`` (made by
 ``python -m grainlaw.calibration.datasets.virtual_lab``; ``--small`` makes and reads the
@@ -40,7 +40,7 @@ def _plot(data, series, models, f):
     names = [p for p in data if p != "ISO"]
     fig = Figure(figsize=(3.2 * len(names), 6))
     FigureCanvasAgg(fig)
-    col = dict(MCC="tab:red", S="tab:blue", DM="tab:green", NorSand="tab:purple",
+    col = dict(MCC="tab:red", S="tab:blue", DM="tab:green", DMX="tab:olive", DMXP="tab:cyan", NorSand="tab:purple",
                CASM="tab:orange")
     for i, pn in enumerate(names):
         e = data[pn]
@@ -77,7 +77,7 @@ def chart(j: dict, f):
     FigureCanvasAgg(fig)
     axs = [fig.add_subplot(1, 2, i + 1) for i in range(2)]
     mk = dict(dense="o", loose="s")
-    colors = dict(MCC="tab:red", S="tab:blue", DM="tab:green", NorSand="tab:purple",
+    colors = dict(MCC="tab:red", S="tab:blue", DM="tab:green", DMX="tab:olive", DMXP="tab:cyan", NorSand="tab:purple",
                   CASM="tab:orange")
     for m, t in j["models"].items():
         for dens in ("dense", "loose"):
@@ -140,7 +140,7 @@ def main(argv=None) -> int:
     ap.add_argument("--root", default=None, help="the dataset's --out directory")
     ap.add_argument("--n", type=int, default=None)
     ap.add_argument("--scenes", default=None)
-    ap.add_argument("--models", default="MCC,S,DM,NorSand,CASM")
+    ap.add_argument("--models", default="MCC,S,DM,DMX,DMXP,NorSand,CASM")
     ap.add_argument("--max-nfev", type=int, default=200)
     ap.add_argument("--n-steps", type=int, default=60)
     ap.add_argument("--out", default=str(OUT))

@@ -18,6 +18,10 @@ each with its own Numba cache and one thread:
   ratio 1 on the same packing), ``particle_steps_per_s`` and, where both trees report it,
   ``particle_steps_per_cpu_s`` (the figure to read on a loaded machine; the first call in a tree also compacts and caches its packing:
   about a minute for an old tree);
+  ``--dem-args "..."`` appends options to both trees' DEM command, and ``--same-script``
+  runs the *current* tree's ``dem_throughput.py`` on the base tree's package (its newer
+  options then work for the old engine: ``--shear-strain``, ``--reorder``; the script
+  checks what the engine has);
 * ``constitutive``: ``constitutive_speed.py --n 20000 --repeat 5`` → the ``implicit_*_1t``
   keys (and ``cutting_plane_sand_1t`` where the base has it).
 
@@ -78,14 +82,20 @@ def base_packing(tree: Path, n: int) -> Path | None:
 
 
 def measure(tree: Path, bench: str, cache: Path, n: int = 2000,
-            packing: Path | None = None) -> dict:
+            packing: Path | None = None, dem_args: tuple = (), script: Path | None = None) -> dict:
     """One subprocess of ``bench`` in ``tree``: the keys of its JSON line (``n``: spheres
-    of the DEM scene; ``packing``: a compacted packing to time instead of the tree's own)."""
+    of the DEM scene; ``packing``: a compacted packing to time instead of the tree's own;
+    ``dem_args``: more options of the DEM script; ``script``: that script, if not the
+    tree's own)."""
     args, pick = BENCHES[bench]
     if bench == "dem":
         args = [str(n) if k > 0 and args[k - 1] == "--n" else v for k, v in enumerate(args)]
+        if script is not None:
+            # that script's default cache is its own tree's: point it at this tree's packings
+            args = [str(script)] + args[1:] + ["--cache", str(tree / "benchmarks" / ".cache")]
         if packing is not None:
             args = args + ["--packing", str(packing)]
+        args = args + list(dem_args)
     env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_NUM_THREADS="1",
                NUMBA_CACHE_DIR=str(cache / "numba" / tree.name))
     env.setdefault("NUMBA_THREADING_LAYER", "omp")
@@ -106,6 +116,9 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=2000,
                     help="spheres of the DEM scene (>= 100; 8000 is the issue's large one)")
     ap.add_argument("--cache", default=str(HERE / ".cache"))
+    ap.add_argument("--dem-args", default="", help="more options for both trees' DEM script")
+    ap.add_argument("--same-script", action="store_true",
+                    help="run the current tree's DEM script on the base tree's package too")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     if a.rounds < 1:
@@ -116,7 +129,10 @@ def main(argv=None):
     trees = {"base": worktree(a.base, cache), "current": ROOT}
     benches = ["dem", "constitutive"] if a.bench == "both" else [a.bench]
     load0 = os.getloadavg()[0]
-    result = {"base": a.base, "rounds": a.rounds, "n": a.n,
+    import shlex
+    dem_args = tuple(shlex.split(a.dem_args))
+    result = {"base": a.base, "rounds": a.rounds, "n": a.n, "dem_args": a.dem_args,
+              "same_script": a.same_script,
               "layer": os.environ.get("NUMBA_THREADING_LAYER", "omp"), "figures": {}}
     for bench in benches:
         samples = {"base": [], "current": []}
@@ -125,19 +141,23 @@ def main(argv=None):
             order = ("base", "current") if r % 2 == 0 else ("current", "base")
             for who in order:
                 if who == "base" or bench != "dem":
-                    samples[who].append(measure(trees[who], bench, cache, a.n))
+                    samples[who].append(measure(
+                        trees[who], bench, cache, a.n, dem_args=dem_args,
+                        script=ROOT / BENCHES["dem"][0][0] if a.same_script else None))
                     continue
                 if r == 0:
                     # time the base's own packing: two packings of one seed differ in their
                     # pairs per particle, and so in particle-steps/s (by 7 % on 2026-12-17)
                     packing = base_packing(trees["base"], a.n)
                 try:
-                    samples[who].append(measure(trees[who], bench, cache, a.n, packing))
+                    samples[who].append(measure(trees[who], bench, cache, a.n, packing,
+                                                dem_args))
                 except RuntimeError:
                     if packing is None:
                         raise
                     packing = None  # a checkpoint this code cannot read: its own packing
-                    samples[who].append(measure(trees[who], bench, cache, a.n))
+                    samples[who].append(measure(trees[who], bench, cache, a.n,
+                                                dem_args=dem_args))
                 result["same_packing"] = packing is not None
         keys = sorted(set(samples["base"][0]) & set(samples["current"][0]))
         for k in keys:

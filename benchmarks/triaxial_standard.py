@@ -13,8 +13,9 @@ shearing, s, JIT excluded), compile_s (JIT compile or cache load, wall s; with a
 ``NUMBA_CACHE_DIR`` the cold start a new user waits for), compile_cpu_s (the same in CPU
 s of this process, the figure to read on a loaded machine), prep_s, shear_s, steps
 (shearing steps), e0, eta0 (q/p of the prepared sample, all six stress components),
-peak_stress_ratio (max q/p), strain_at_peak, cs_stress_ratio (mean q/p over 25–30 % axial
-strain), e_cs (mean void ratio there), ev_end (volumetric strain, compression positive),
+peak_stress_ratio (max q/p), strain_at_peak, cs_stress_ratio (mean q/p over the last sixth
+of the axial strain, 25–30 % at 30 %: ``Result.critical_state``, the one critical-state
+window), e_cs (mean void ratio there), ev_end (volumetric strain, compression positive),
 Z_cs, servo_error_max (lateral stress error / 100 kPa after 1 % strain), compaction_steps,
 threading (kernel, threads, Numba layer, launch cost). With ``--seeds A-B`` (or a comma
 list) it prints one JSON line with ``per_seed`` (those figures for each seed) and ``spread`` (min, max, mean
@@ -121,19 +122,18 @@ def _one(a, seed, prepare, run, triaxial_compression, compile_s, compile_cpu_s):
               record_every=0.001, out=None if a.out is None else f"{a.out}/seed{seed}")
     shear_s = time.perf_counter() - t2
     ea = res.axial_strain
-    eta = res.eta
-    k = int(np.argmax(eta))
-    cs = (ea >= 0.25 * a.strain / 0.30) & (ea <= a.strain + 1e-9)
+    # the critical state over the last sixth of the test (25-30 % at 30 %): Result's window
+    cs = res.critical_state(window=a.strain / 6)
     after = ea > 0.01
     out = dict(wall_s=round(prep_s + shear_s, 2), compile_s=round(compile_s, 2),
                compile_cpu_s=round(compile_cpu_s, 2),
                prep_s=round(prep_s, 2), shear_s=round(shear_s, 2), steps=int(res.meta["steps"]),
                n=a.n, seed=seed, e0=round(sample.e0, 4), Z0=round(sample.meta["Z0"], 3),
                eta0=round(sample.meta["eta0"], 4),
-               peak_stress_ratio=round(float(eta[k]), 4), strain_at_peak=round(float(ea[k]), 4),
-               cs_stress_ratio=round(float(np.mean(eta[cs])), 4),
-               e_cs=round(float(np.mean(res.e[cs])), 4), ev_end=round(float(res.ev[-1]), 4),
-               Z_cs=round(float(np.mean(res.Z[cs])), 3),
+               peak_stress_ratio=round(cs["eta_peak"], 4),
+               strain_at_peak=round(cs["strain_at_peak"], 4),
+               cs_stress_ratio=round(cs["eta_cs"], 4), e_cs=round(cs["e_cs"], 4),
+               ev_end=round(cs["ev_end"], 4), Z_cs=round(cs["Z_cs"], 3),
                servo_error_max=round(float(np.nanmax(res.servo_error[after])), 5),
                servo_error_mean=round(float(np.nanmean(res.servo_error[after])), 5),
                compaction_steps=int(sample.meta["compaction_steps"]),
