@@ -194,7 +194,7 @@ def check_series(exp: Experiment, columns, *, min_points: int = 2, monotonic=(),
 
 def driver_simulator(build: Callable, *, n_steps: int = 60, dstrain: Optional[float] = None,
                      integrator: Optional[str] = None, initial: Optional[Callable] = None,
-                     refine: int = 0) -> Callable:
+                     refine: int = 0, extrapolate: bool = False) -> Callable:
     """A ``simulate(params, experiment) -> series`` seam over the constitutive
     material-point driver (``constitutive.run_path``).
 
@@ -210,6 +210,8 @@ def driver_simulator(build: Callable, *, n_steps: int = 60, dstrain: Optional[fl
     penalises such a run instead) with 4× more, 4×
     smaller increments: the driver's Newton on a mixed stress/strain control fails when a
     stiff model's stress changes by more than p in one increment.
+    ``extrapolate``: the driver's Richardson extrapolation of n and 2n increments
+    (``constitutive.run_path``), for models whose return is first order.
     The series returned has the driver's columns plus ``ea`` (strain on the path's axis)
     and ``status`` (0 when the whole path ran)."""
     from grainlaw.constitutive import run_path
@@ -239,7 +241,7 @@ def driver_simulator(build: Callable, *, n_steps: int = 60, dstrain: Optional[fl
             for level in range(refine + 1):
                 f = 4 ** level
                 res = run_path(model, exp.path, sig, sv, integrator=integrator,
-                               n_steps=n_steps * f, dstrain=ds / f)
+                               n_steps=n_steps * f, dstrain=ds / f, extrapolate=extrapolate)
                 if res.status == 0:
                     break
         finally:

@@ -520,7 +520,8 @@ def fit_model(name: str, exps: dict, *, csl=None, max_nfev: int = 200, n_steps: 
                                                 n_steps=n_steps)
         par = dict(known["params"]) if known else dict(fr.params)
         build, initial, free, _ = STATE_MODELS[name]
-        sim = driver_simulator(build, n_steps=n_steps, initial=initial, refine=2)
+        sim = driver_simulator(build, n_steps=n_steps, initial=initial, refine=2,
+                               extrapolate=True)
         builder = build
         n_params = len(fixed) + len(free) - 1  # p_ref is the CSL's unit, not a parameter
     else:
@@ -556,7 +557,8 @@ def unidentified(fr: FitResult, rel: float = 1.0) -> dict:
 
 def _fit_key(m, exps, csl, max_nfev, n_steps, sibling=None):
     import hashlib
-    h = hashlib.sha1(f"{m}|{max_nfev}|{n_steps}|{csl}".encode())
+    scheme = "|richardson" if m in STATE_MODELS else ""     # a fit of another integration
+    h = hashlib.sha1(f"{m}|{max_nfev}|{n_steps}|{csl}{scheme}".encode())
     parts = []
     for e in (exps,) + ((sibling,) if sibling is not None else ()):
         g = hashlib.sha1()
@@ -744,8 +746,11 @@ def calibrate_state(name, cal, fixed, max_nfev=200, n_steps=60) -> FitResult:
         pars.add("kappa", expr="10**lkappa")
     cols = {e.name: CAL_COLUMNS.get(e.name, ("eta", "ev")) for e in cal}
     xs = {e.name: CAL_X.get(e.name, "ea") for e in cal}
-    return fit_curves(list(cal), driver_simulator(build, n_steps=n_steps, initial=initial),
-                      pars, columns=cols, x=xs, ci="stderr", name=name, max_nfev=max_nfev)
+    # the state models' returns are first order: Richardson-extrapolated driver runs
+    # (``constitutive.run_path``) bring their error to the other models' at these increments
+    sim = driver_simulator(build, n_steps=n_steps, initial=initial, extrapolate=True)
+    return fit_curves(list(cal), sim, pars, columns=cols, x=xs, ci="stderr", name=name,
+                      max_nfev=max_nfev)
 
 
 def cost_per_update(model, series: dict, row=None, n: int = 20000, repeat: int = 3) -> float:

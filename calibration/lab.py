@@ -355,7 +355,10 @@ class ModelSpec:
     name > other (λ > κ): fitted as other + d_name, d_name > 0, so the fit never steps
     into parameter sets the model refuses (a wall of penalties stalls the minimiser);
     n_max: the most driver increments per test the convergence check tries
-    (:func:`choose_increments`; the refit at the fitted values may double it)."""
+    (:func:`choose_increments`; the refit at the fitted values may double it);
+    extrapolate: run the driver with Richardson extrapolation (``constitutive.run_path``)
+    -- for a model whose return is first order in the increment, so that its curves
+    converge at the others' increments (an extrapolated run costs three plain ones)."""
     name: str
     description: str
     build: Callable
@@ -371,6 +374,7 @@ class ModelSpec:
     refusals: dict = field(default_factory=dict)
     above: dict = field(default_factory=dict)
     n_max: int = 800
+    extrapolate: bool = False
 
 
 MODELS: dict = {}
@@ -552,9 +556,10 @@ _STATE_PHYS = dict(nu=(0, 0.5, False, True), Gamma=(0, None, True, True),
                    lam=(0, None, True, True), xi=(0, 1, False, False))
 _STATE_CSL = dict(Gamma="Gamma", lam="lam", xi="xi", p_ref="p_ref")
 #: the state models' returns are first order in the increment (H and G taken at its
-#: start) and cheap, so their convergence check may go on to many more increments than
-#: the sand model's (the measured d(n, 2n): docs/lab_tests.md, "How a fit runs")
-_STATE_N_MAX = dict(norsand=12800, casm=6400)
+#: start): their driver runs are Richardson-extrapolated (``ModelSpec.extrapolate``),
+#: second order, and converge at the increments of the others (the measured d(n, 2n):
+#: docs/lab_tests.md, "How a fit runs")
+_STATE_N_MAX = dict(norsand=1600, casm=1600)
 
 register(ModelSpec(
     "norsand", "Nor-Sand (Jefferies 1993), state parameter psi = e - e_c(p)",
@@ -566,7 +571,7 @@ register(ModelSpec(
          H0=(0, None, True, True), Hy=(0, None, False, True), I_r=(0, None, True, True)),
     stress=("p_ref",), csl="linear", csl_names=dict(_STATE_CSL, M="M_tc"),
     initial=_state_initial, refusals={"opensees": _STATE_REFUSE.format(name="Nor-Sand")},
-    n_max=_STATE_N_MAX["norsand"]))
+    n_max=_STATE_N_MAX["norsand"], extrapolate=True))
 
 register(ModelSpec(
     "casm", "S/CASM: seed 000 S surface with CASM's state-parameter spacing (Yu 1998)",
@@ -579,7 +584,8 @@ register(ModelSpec(
          psi_ref=(0, 1, True, True), kappa=(0, None, True, True)),
     stress=("p_ref",), csl="linear", csl_names=dict(_STATE_CSL, M="M_c"),
     initial=_state_initial, above=dict(lam="kappa"),
-    refusals={"opensees": _STATE_REFUSE.format(name="S/CASM")}, n_max=_STATE_N_MAX["casm"]))
+    refusals={"opensees": _STATE_REFUSE.format(name="S/CASM")}, n_max=_STATE_N_MAX["casm"],
+    extrapolate=True))
 
 
 # ============================================================================ simulate
@@ -601,7 +607,8 @@ def lab_simulator(spec: ModelSpec, n_steps: int, refine: int = 0, counter=None):
     """``simulate(params, experiment)`` for a programme's experiments: the driver seam
     started from the programme's stated p0, e0 (and OCR), ``n_steps`` equal increments
     per test, the kind's lab columns added."""
-    base = driver_simulator(spec.build, n_steps=n_steps, initial=spec.initial, refine=refine)
+    base = driver_simulator(spec.build, n_steps=n_steps, initial=spec.initial, refine=refine,
+                            extrapolate=spec.extrapolate)
 
     def simulate(params, exp):
         if counter is not None:
@@ -648,8 +655,8 @@ def choose_increments(spec: ModelSpec, params: dict, experiments, n0: int = 50,
     curves at n and 2n at the data's abscissae, and the discretisation error of the n run
     is estimated as e(n) = d(n) ρ/(ρ − 1), the sum of the geometric series of the later
     differences, with ρ = d(n/2)/d(n) the observed ratio (ρ = 2, first order, at the
-    first level; measured: ≈ 2 for the Cam-clay family's backward Euler, ≈ 3 for the sand
-    model's substepping). The first n with e(n) below the data's resolution
+    first level, 4 for an extrapolated model's second order; measured: ≈ 2 for the
+    Cam-clay family's backward Euler, ≈ 3 for the sand model's substepping). The first n with e(n) below the data's resolution
     (:func:`data_resolution`) is taken, or the last before ``n_max`` (default the model's
     ``ModelSpec.n_max``). Returns {"n_steps",
     "error" (e(n)), "difference" (d(n)), "resolution", "converged", "per_test"}."""
@@ -668,7 +675,8 @@ def choose_increments(spec: ModelSpec, params: dict, experiments, n0: int = 50,
             per[e.name] = max(float(np.max(np.abs(_on_data(e, a, c) - _on_data(e, b, c)))) / sc
                               for c, sc in s.items())
         d = max(per.values())
-        rho = 2.0 if d_prev is None or not math.isfinite(d_prev) else d_prev / d if d > 0 \
+        rho0 = 4.0 if spec.extrapolate else 2.0       # the order of the scheme
+        rho = rho0 if d_prev is None or not math.isfinite(d_prev) else d_prev / d if d > 0 \
             else math.inf
         err = d * rho / (rho - 1) if rho > 1 else math.inf
         if err <= res or 2 * n > n_max:

@@ -231,7 +231,7 @@ class _Runner:
 def run_path(model: CriticalStateModel, path: P.Path, stress, statev,
              integrator: Optional[str] = None, n_steps: int = 100, dstrain: float = 1e-3,
              rtol: Optional[float] = None, maxit: int = 25, max_dstrain: float = 0.05,
-             check_state: bool = True) -> DriverResult:
+             check_state: bool = True, extrapolate: bool = False) -> DriverResult:
     """Run ``path`` from ``stress`` (soil Voigt, Pa) and ``statev``.
 
     ``n_steps``: increments per segment (stress-driven segments and strain-driven ones
@@ -242,7 +242,15 @@ def run_path(model: CriticalStateModel, path: P.Path, stress, statev,
     larger strain component returns status UNBOUNDED_STRAIN (the path cannot be followed
     under stress control).
     ``model``: a :class:`CriticalStateModel` or a model with kernels of its own
-    (``constitutive.sand.DafaliasManzari``); ``integrator=None`` is the model's default."""
+    (``constitutive.sand.DafaliasManzari``); ``integrator=None`` is the model's default.
+    ``extrapolate``: run the path twice, with ``n_steps``/``dstrain`` and with twice the
+    increments, and return the Richardson extrapolation 2 y(2n) - y(n) of stress, strain
+    and void ratio on the coarse run's rows (:func:`richardson`): for a return whose
+    error is first order in the increment (Nor-Sand, S/CASM: backward Euler with H and G
+    taken at the increment's start) the result is second order, at three times the cost
+    of the coarse run. Extrapolated states need not lie on the yield surface (the
+    difference is of the order of the remaining error); ``statev`` and ``iterations``
+    are the fine run's. A run that stops is returned as it ran, not extrapolated."""
     if not isinstance(path, P.Path):
         if isinstance(path, P.Segment):
             path = P.Path((path,))
@@ -250,6 +258,17 @@ def run_path(model: CriticalStateModel, path: P.Path, stress, statev,
             raise ValueError("path must be a constitutive.paths.Path or Segment")
     if n_steps < 1:
         raise ValueError(f"n_steps must be >= 1, got {n_steps}")
+    if extrapolate:
+        kw = dict(integrator=integrator, rtol=rtol, maxit=maxit, max_dstrain=max_dstrain,
+                  check_state=check_state)
+        coarse = run_path(model, path, stress, statev, n_steps=n_steps, dstrain=dstrain, **kw)
+        if coarse.status != K.OK:
+            return coarse
+        fine = run_path(model, path, stress, statev, n_steps=2 * n_steps,
+                        dstrain=dstrain / 2, **kw)
+        if fine.status != K.OK:
+            return fine
+        return richardson(coarse, fine, path.dim, getattr(model, "e_index", K.S_E))
     sig = np.asarray(stress, float).reshape(6).copy()
     sv = np.asarray(statev, float).copy()
     if not (np.all(np.isfinite(sig)) and np.all(np.isfinite(sv))):
@@ -359,3 +378,46 @@ def run_path(model: CriticalStateModel, path: P.Path, stress, statev,
                         segment=np.array([r[4] for r in rows]),
                         iterations=np.array([r[5] for r in rows]), status=status,
                         message=message)
+
+
+def _pair_rows(coarse: DriverResult, fine: DriverResult) -> np.ndarray:
+    """For each row of ``coarse``, the row of ``fine`` (twice the increments) at the same
+    point of the path: per segment the fine run's increment 2j at the coarse one's j, and
+    the segments' last rows (cut onto their end condition) paired with each other."""
+    idx = np.empty(len(coarse.segment), dtype=np.int64)
+    idx[0] = 0
+    for s in np.unique(coarse.segment):
+        rc = np.flatnonzero(coarse.segment == s)
+        rf = np.flatnonzero(fine.segment == s)
+        if s == coarse.segment[0]:
+            rc, rf = rc[1:], rf[1:]          # the shared initial row
+        if len(rc) == 0:
+            continue
+        j = 2 * np.arange(1, len(rc) + 1) - 1
+        if len(rf) < 2 * len(rc) - 1:
+            raise ValueError(f"the runs of segment {s} do not pair: {len(rc)} coarse and "
+                             f"{len(rf)} fine increments (need about twice as many)")
+        j[-1] = len(rf) - 1
+        idx[rc] = rf[j]
+    return idx
+
+
+def richardson(coarse: DriverResult, fine: DriverResult, dim: int = 3,
+               e_index: int = K.S_E) -> DriverResult:
+    """Richardson extrapolation (Richardson 1911; Hairer, Nørsett & Wanner, *Solving
+    Ordinary Differential Equations I*, 2nd ed. 1993, sec. II.9) of two runs of one path
+    with n and 2n increments: y = 2 y_2n - y_n on the coarse run's rows, for stress,
+    strain and void ratio (invariants recomputed from the extrapolated tensors). The
+    first-order term of the discretisation error cancels. ``statev``, ``iterations`` and
+    ``time`` are the fine run's at the paired rows."""
+    i = _pair_rows(coarse, fine)
+    S = 2.0 * fine.stress[i] - coarse.stress
+    E = 2.0 * fine.strain[i] - coarse.strain
+    e = 2.0 * fine.e[i] - coarse.e
+    sv = fine.statev[i].copy()
+    sv[:, e_index] = e
+    p, q = pq(S, dim)
+    ev, eq = strain_vq(E, dim)
+    return DriverResult(time=fine.time[i], stress=S, strain=E, p=p, q=q, eta=q / p, ev=ev,
+                        eq=eq, e=e, statev=sv, segment=coarse.segment.copy(),
+                        iterations=fine.iterations[i], status=K.OK, message="")

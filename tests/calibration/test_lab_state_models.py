@@ -118,23 +118,26 @@ def test_state_model_recovered_inside_intervals(tmp_path, model):
     """Three drained TCs from dense to critical made by the driver from known parameters
     plus noise (1 % on q, 2e-4 on ε_v, 60 rows): the default free set recovered inside
     its 95 % intervals, CSL and M started from the end states, increments chosen. The
-    data are made at the model's ``n_max`` increments: the returns are first order, and
-    Nor-Sand curves made at 800 (6 % of their scale off the converged ones) put M_tc and
-    Γ outside the intervals of a converged fit."""
+    data are made at the model's ``n_max`` increments with the fit's Richardson-
+    extrapolated driver runs (``ModelSpec.extrapolate``), so that they are converged:
+    the returns are first order, and plain Nor-Sand curves made at 800 (6 % of their
+    scale off the converged ones) put M_tc and Γ outside the intervals of a converged
+    fit. The fit's own check must then converge at fewer increments than the data's."""
     true = TRUE[model]
     toml = lab.synthetic_programme(tmp_path, model, true, TESTS[model], n_points=60, seed=1,
                                    n_steps=lab.MODELS[model].n_max)
     fit = lab.fit_programme(lab.load_programme(toml), model, progress=lambda s: None)
     _inside(fit, true, lab.MODELS[model].free)
     assert "csl" in fit.end_states and fit.increments["converged"]
+    assert fit.increments["n_steps"] < lab.MODELS[model].n_max
     assert not fit.flags
 
 
 @pytest.mark.slow
 def test_norsand_commands_end_to_end(tmp_path, capsys):
     """``grainlaw fit --model norsand`` on the example's drained tests at reduced size
-    (--increments 100; the convergence check would take 12800 on these 150-row curves,
-    minutes), --fix/--free over the API names; ``predict`` on all four tests; ``export
+    (--increments 100, extrapolated; the convergence check takes 800 on these 150-row
+    curves), --fix/--free over the API names; ``predict`` on all four tests; ``export
     --to json``."""
     out = tmp_path / "fit"
     rc = main(["fit", str(EXAMPLE), "--model", "norsand", "--out", str(out), "--tests",

@@ -179,3 +179,67 @@ def test_numba_loop_stops_as_the_python_driver(monkeypatch):
     assert a.status == 0
     assert 0 < len(handed) - (len(b.p) - 1) < len(b.p) - 1    # some, not all, handed back
     _same_run(a, b)
+
+
+def _curve_error(r, ref, x, cols=("eta", "ev")):
+    """Largest difference of ``r`` from ``ref`` at the axial strains ``x``, each column
+    over the reference's scale (max |eta|, range of eps_v): the fit's own measure."""
+    def on(res, c):
+        return np.interp(x, res.strain[:, 2, 2], getattr(res, c))
+    scale = dict(eta=np.max(np.abs(ref.eta)), ev=max(np.ptp(ref.ev), 1e-3))
+    return max(np.max(np.abs(on(r, c) - on(ref, c))) / scale[c] for c in cols)
+
+
+def test_richardson_extrapolation_is_second_order_on_nor_sand():
+    """Nor-Sand's return is first order (H, G at the increment's start): on a dense
+    drained TC to 20 % the plain runs' error halves with the increment, the extrapolated
+    runs' falls fourfold (ratios 3-5 over 100 -> 200 -> 400), and at 200 increments the
+    extrapolated run is ten times closer to the converged curve than the plain one.
+    Reference: extrapolated at 6400 (error ~1e-6 of the scale by these ratios)."""
+    from grainlaw.constitutive import NorSand
+    m = NorSand(M_tc=1.25, chi_i=3.5, H0=150.0, I_r=250.0)
+    sig, sv = m.initial_state(p0=100e3, e0=0.70)
+    path = P.triaxial_compression(100e3, strain=0.2)
+    x = np.linspace(0, 0.2, 41)
+    ref = run_path(m, path, sig, sv, n_steps=6400, extrapolate=True)
+    assert ref.status == 0
+    plain = {n: _curve_error(run_path(m, path, sig, sv, n_steps=n), ref, x)
+             for n in (100, 200, 400)}
+    extra = {n: _curve_error(run_path(m, path, sig, sv, n_steps=n, extrapolate=True), ref, x)
+             for n in (100, 200, 400)}
+    for a, b in ((100, 200), (200, 400)):
+        assert 1.6 < plain[a] / plain[b] < 2.5
+        assert 3.0 < extra[a] / extra[b] < 5.5
+    assert extra[200] < plain[200] / 10
+
+
+def test_richardson_rows_pair_on_cut_and_stress_driven_segments():
+    """Extrapolation pairs the rows of a stress-driven segment (n and 2n ramps), of a
+    strain-driven one of unknown end (steps of dstrain, the last cut onto sigma_33 =
+    400 kPa) and keeps the ramp's and the end condition's targets exact."""
+    from grainlaw.constitutive import NorSand
+    m = NorSand()
+    sig, sv = m.initial_state(p0=100e3, e0=0.74)
+    path = P.isotropic(150e3) + P.k0(end=P.EndCondition("s33", 400e3))
+    a = run_path(m, path, sig, sv, n_steps=40, dstrain=2e-4)
+    r = run_path(m, path, sig, sv, n_steps=40, dstrain=2e-4, extrapolate=True)
+    assert r.status == 0 and r.stress.shape == a.stress.shape
+    assert np.array_equal(r.segment, a.segment)
+    assert r.stress[-1, 2, 2] == pytest.approx(400e3, rel=1e-8)
+    lat = r.strain[40:, 0, 0]                                     # K0: no lateral strain
+    assert np.all(np.abs(lat - lat[0]) < 1e-12)
+    assert r.p[40] == pytest.approx(150e3, rel=1e-9)              # end of the ramp
+
+
+def test_richardson_returns_a_run_that_stops_as_it_ran():
+    """A path the model cannot follow is not extrapolated: the stopped run comes back
+    with its status, message and rows."""
+    m = make(MCC(1.2))
+    sig, sv = m.initial_state(p0=100e3, e0=0.8)
+    seg = P.Segment(3, strain_rate={"12": 0, "13": 0, "23": 0},
+                    stress={"11": 100e3, "22": 100e3, "33": 400e3},
+                    end=P.EndCondition("s33", 400e3))
+    a = run_path(m, P.Path((seg,)), sig, sv, n_steps=100)
+    r = run_path(m, P.Path((seg,)), sig, sv, n_steps=100, extrapolate=True)
+    assert r.status == a.status == K.UNBOUNDED_STRAIN
+    assert r.message == a.message and np.array_equal(r.stress, a.stress)
