@@ -142,7 +142,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", default=None)
     ap.add_argument("--models", default="MCC,S,DM,DMX,DMXP,NorSand,CASM")
     ap.add_argument("--max-nfev", type=int, default=200)
-    ap.add_argument("--n-steps", type=int, default=60)
+    ap.add_argument("--n-steps", type=int, default=None,
+                    help="driver increments per segment (default heldout.N_STEPS)")
     ap.add_argument("--out", default=str(OUT))
     ap.add_argument("--markdown", action="store_true", help="also print the table as markdown "
                     "(stderr)")
@@ -153,7 +154,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     from grainlaw.calibration.datasets import load_virtual_lab
     from grainlaw.calibration.datasets import virtual_lab as VL
-    from grainlaw.calibration.heldout import virtual_lab_table, worst_heldout, TARGETS
+    from grainlaw.calibration.heldout import virtual_lab_table, worst_heldout, TARGETS, N_STEPS
     log = lambda m: print(m, file=sys.stderr, flush=True)
     if a.small:
         root = Path(a.root or Path(a.out) / "virtual_lab_small")
@@ -176,7 +177,8 @@ def main(argv=None) -> int:
     o = Path(a.out)
     o.mkdir(parents=True, exist_ok=True)
     cache = None if a.no_cache else o / ("fits_small.json" if a.small else "fits.json")
-    table, series = virtual_lab_table(data, models, max_nfev=a.max_nfev, n_steps=a.n_steps,
+    table, series = virtual_lab_table(data, models, max_nfev=a.max_nfev,
+                                      n_steps=a.n_steps or N_STEPS,
                                       log=log, cache=cache, csl_tcs=tcs)
     worst = {m: worst_heldout(t) for m, t in table.items() if t["parameters"]}
     best = min(worst, key=lambda m: worst[m]["score"]) if worst else None

@@ -78,6 +78,12 @@ def _initial(model, par, exp):
                                OCR=float(par.get("OCR", 1.0)), stress=sig)
 
 
+#: driver increments per segment of the held-out table's fits and predictions: the table
+#: changes by <= 0.004 in eta_rms (MCC, S, DM, DMX, DMXP) from 240 to 960 and by up to 0.05
+#: from 60 to 240 (the unload-reload loops; docs/heldout.md, "Increments")
+N_STEPS = 240
+
+
 def _sim(kind, n_steps=40, dim=2, refine=0):
     c = C2D if dim == 2 else 1.0
 
@@ -305,7 +311,7 @@ def sibling_scene(scene: str, scenes) -> str:
     return sib[0]
 
 
-def calibrate_dmxp(cal: dict, fixed: dict, max_nfev: int = 200, n_steps: int = 60) -> FitResult:
+def calibrate_dmxp(cal: dict, fixed: dict, max_nfev: int = 200, n_steps: int = N_STEPS) -> FitResult:
     """Fit the shared parameters ``DMXP_FREE`` of DMXP to η and ε_v of the TC and TE of
     several scenes at once (``cal``: scene → [Experiment], ``fixed``: scene → the
     constants of :func:`dm_constants` measured on that scene, which the simulator merges
@@ -358,7 +364,7 @@ def elastic_exponent(iso: Experiment) -> dict:
                 rms=float(np.sqrt(np.mean(r.fun ** 2))))
 
 
-def dm_simulator(n_steps: int = 60, refine: int = 0):
+def dm_simulator(n_steps: int = N_STEPS, refine: int = 0):
     """simulate(params, exp) of the Dafalias–Manzari model from the DEM's initial stress
     and void ratio."""
     return driver_simulator(_dm_build, n_steps=n_steps, initial=_initial_sand, refine=refine)
@@ -397,7 +403,7 @@ def dm_constants(iso: Experiment, tc: Experiment, te: Experiment = None, csl=Non
     return out
 
 
-def calibrate_dm(cal, fixed: dict, max_nfev: int = 200, n_steps: int = 60,
+def calibrate_dm(cal, fixed: dict, max_nfev: int = 200, n_steps: int = N_STEPS,
                  free: dict = None) -> FitResult:
     """Fit h0, n_b, A0, n_d of Dafalias–Manzari (``free``: name → (start, min, max),
     default ``DM_FREE``) to η and ε_v of the calibration curves ``cal`` (the isotropic and
@@ -457,7 +463,7 @@ def csl_from(tcs) -> "object":
     return PowerCSL(float(fr.params["Gamma"]), float(fr.params["lam"]), 0.7)
 
 
-def fit_model(name: str, exps: dict, *, csl=None, max_nfev: int = 200, n_steps: int = 60,
+def fit_model(name: str, exps: dict, *, csl=None, max_nfev: int = 200, n_steps: int = N_STEPS,
               known=None, sibling=None):
     """Calibrate model ``name`` (one of ``CALIBRATION_SETS``) on its calibration paths
     taken from ``exps`` (path name → Experiment of one scene). Returns (params, info) with
@@ -572,7 +578,7 @@ def _fit_key(m, exps, csl, max_nfev, n_steps, sibling=None):
 
 
 def virtual_lab_table(data: dict, models=("MCC", "S", "DM"), *, max_nfev: int = 200,
-                      n_steps: int = 60, log=None, cache=None, csl_tcs=None):
+                      n_steps: int = N_STEPS, log=None, cache=None, csl_tcs=None):
     """The held-out table of issue 25 item 4 over the scenes of ``data`` (scene →
     {path: seed-averaged Experiment}). Each model is calibrated per scene on its
     calibration set and predicts every other path of the scene; the calibration paths are
@@ -735,7 +741,7 @@ def state_constants(name, iso, tc, csl) -> dict:
     return out
 
 
-def calibrate_state(name, cal, fixed, max_nfev=200, n_steps=60) -> FitResult:
+def calibrate_state(name, cal, fixed, max_nfev=200, n_steps=N_STEPS) -> FitResult:
     build, initial, free, _ = STATE_MODELS[name]
     pars = lmfit.Parameters()
     for k, v in fixed.items():
