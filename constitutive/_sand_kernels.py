@@ -1111,11 +1111,15 @@ def _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, y, ain, w, dy, zero, ntr,
             # step), whole and subdivided, flagged by a negative count
             _pack(sig, sv, y, ain)
             e1 = _cp_predictor(y, de, pr)
+            # np.bool_(False), not False: a literal argument types as Literal[bool] and
+            # compiles second and third specialisations of _cp_return, _cp_step and
+            # _cp_split (12 s each with an empty cache)
+            off = np.bool_(False)
             st, nit, plastic = _cp_return(y, ain, e1, pr, w, dy, zero, ntr, ym, wm, s0,
-                                          False, False)
+                                          off, off)
             if st != OK:
                 st, nit, plastic = _cp_split(sig, sv, de, pr, y, ain, w, dy, zero, ntr, dd,
-                                             ym, wm, s0, False)
+                                             ym, wm, s0, off)
             if st != OK and st_mid == LIQUEFIED:
                 st = LIQUEFIED
             nit = -max(nit, 1)

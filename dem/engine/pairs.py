@@ -223,13 +223,13 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
             brute = True
     if brute:
         # small or thin cells: test every pair against every periodic image, keep the nearest
-        count = 0
+        count = np.int64(0)        # typed zeros: a literal 0 would specialise _add_pair
         kzr = 1 if dim == 3 else 0
         for i in range(n):
             new_off[i] = min(count, cap)
             for j in range(i + 1, n):
                 best = 1e300
-                bk = 0
+                bk = np.int64(0)
                 for kx in range(-1, 2):
                     for ky in range(-1, 2):
                         for kz in range(-kzr, kzr + 1):
@@ -245,7 +245,8 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
                     count = _add_pair(i, j, bk, new_ij, count)
         new_off[n] = min(count, cap)
         if count <= cap:
-            _carry_history(0, count, new_ij, new_hist, old_ij, old_hist, old_off)
+            # np.int64(0), not 0: a literal argument compiles a specialisation of its own
+            _carry_history(np.int64(0), count, new_ij, new_hist, old_ij, old_hist, old_off)
         return count
 
     # a sparse system (a gas, two bodies in a big cell) needs no more bins than particles:
@@ -328,7 +329,8 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
         return total
     if not fits:
         # one chunk found more than its share: search again in one sweep (same order)
-        _search_bins(0, nbins, nb, dim, rows, cnt, members, xs, gs, h, skin, raw, 0, rcap)
+        _search_bins(np.int64(0), nbins, nb, dim, rows, cnt, members, xs, gs, h, skin, raw,
+                     np.int64(0), rcap)
         seg[0] = 0
         found[0] = total
         for c in range(1, nch):
