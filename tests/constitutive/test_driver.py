@@ -39,14 +39,20 @@ def test_quadratic_convergence_with_consistent_tangent():
     assert r_exp.strain[-1, 2, 2] == pytest.approx(r_imp.strain[-1, 2, 2], rel=2e-2)
 
 
-def test_stress_control_to_critical_state_reports_unbounded_strain():
+def _beyond_critical():
+    """MCC at p0 = 100 kPa driven by stress to sigma_33 = 400 kPa at sigma_3 = 100 kPa:
+    q = 300 kPa means eta = 1.5 > M, a state the model cannot reach."""
     m = make(MCC(1.2))
     sig, sv = m.initial_state(p0=100e3, e0=0.8)
-    # q = 300 kPa at sigma_3 = 100 kPa means eta = 1.5 > M: unreachable
     seg = P.Segment(3, strain_rate={"12": 0, "13": 0, "23": 0},
                     stress={"11": 100e3, "22": 100e3, "33": 400e3},
                     end=P.EndCondition("s33", 400e3))
-    r = run_path(m, P.Path((seg,)), sig, sv, n_steps=100)
+    return m, P.Path((seg,)), sig, sv
+
+
+def test_stress_control_to_critical_state_reports_unbounded_strain():
+    m, path, sig, sv = _beyond_critical()
+    r = run_path(m, path, sig, sv, n_steps=100)
     assert r.status == K.UNBOUNDED_STRAIN
     assert "unbounded strain" in r.message
     assert np.all(np.isfinite(r.stress)) and np.all(np.isfinite(r.strain))
@@ -160,12 +166,8 @@ def test_numba_loop_stops_as_the_python_driver(monkeypatch):
     and message in both loops (stress control beyond the critical state), and the
     isotropic tip of the n = 0.7 S surface (a singular control Jacobian, minimum-norm
     steps, handed back to the Python driver) runs the same rows."""
-    m = make(MCC(1.2))
-    sig, sv = m.initial_state(p0=100e3, e0=0.8)
-    seg = P.Segment(3, strain_rate={"12": 0, "13": 0, "23": 0},
-                    stress={"11": 100e3, "22": 100e3, "33": 400e3},
-                    end=P.EndCondition("s33", 400e3))
-    a, b = _numba_and_python(monkeypatch, m, P.Path((seg,)), sig, sv, n_steps=100)
+    m, path, sig, sv = _beyond_critical()
+    a, b = _numba_and_python(monkeypatch, m, path, sig, sv, n_steps=100)
     assert a.status == K.UNBOUNDED_STRAIN and len(a.p) < 101
     _same_run(a, b)
     m = make(SSurface(k=1.31, n=0.7, M_c=1.092, M_e=0.837))
@@ -234,12 +236,8 @@ def test_richardson_rows_pair_on_cut_and_stress_driven_segments():
 def test_richardson_returns_a_run_that_stops_as_it_ran():
     """A path the model cannot follow is not extrapolated: the stopped run comes back
     with its status, message and rows."""
-    m = make(MCC(1.2))
-    sig, sv = m.initial_state(p0=100e3, e0=0.8)
-    seg = P.Segment(3, strain_rate={"12": 0, "13": 0, "23": 0},
-                    stress={"11": 100e3, "22": 100e3, "33": 400e3},
-                    end=P.EndCondition("s33", 400e3))
-    a = run_path(m, P.Path((seg,)), sig, sv, n_steps=100)
-    r = run_path(m, P.Path((seg,)), sig, sv, n_steps=100, extrapolate=True)
+    m, path, sig, sv = _beyond_critical()
+    a = run_path(m, path, sig, sv, n_steps=100)
+    r = run_path(m, path, sig, sv, n_steps=100, extrapolate=True)
     assert r.status == a.status == K.UNBOUNDED_STRAIN
     assert r.message == a.message and np.array_equal(r.stress, a.stress)
