@@ -1203,7 +1203,9 @@ def _explicit_core(sig, sv, de, props, sig_out, sv_out, D):
     se = np.empty(6)
     _elastic_trial(sig, de, 1.0, a, G, cnu, pmin, se)
     if not ((se[0] + se[1] + se[2]) > 0.0 or pn > 0.0):
-        return _stress_free(sv, sv_out[S_E], a, props, sig_out, sv_out, D, True)
+        # np.bool_: a literal True would compile a second _stress_free (as the implicit
+        # step's run-time want_tangent does not)
+        return _stress_free(sv, sv_out[S_E], a, props, sig_out, sv_out, D, np.bool_(True))
     fe = _fval(model, se, px, props)
     if fe <= FTOL:
         sig_out[:] = se
