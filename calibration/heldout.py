@@ -526,8 +526,7 @@ def fit_model(name: str, exps: dict, *, csl=None, max_nfev: int = 200, n_steps: 
                                                 n_steps=n_steps)
         par = dict(known["params"]) if known else dict(fr.params)
         build, initial, free, _ = STATE_MODELS[name]
-        sim = driver_simulator(build, n_steps=n_steps, initial=initial, refine=2,
-                               extrapolate=True)
+        sim = state_simulator(name, n_steps, refine=2)
         builder = build
         n_params = len(fixed) + len(free) - 1  # p_ref is the CSL's unit, not a parameter
     else:
@@ -741,6 +740,16 @@ def state_constants(name, iso, tc, csl) -> dict:
     return out
 
 
+def state_simulator(name: str, n_steps: int = N_STEPS, refine: int = 0):
+    """simulate(params, exp) of a state-parameter model (``STATE_MODELS``) from the DEM's
+    initial state. Their returns are first order in the increment: the driver's runs are
+    Richardson-extrapolated (``constitutive.run_path``), which brings their error to the
+    other models' at the same increments (the fits' cache key says so, ``_fit_key``)."""
+    build, initial, _, _ = STATE_MODELS[name]
+    return driver_simulator(build, n_steps=n_steps, initial=initial, refine=refine,
+                            extrapolate=True)
+
+
 def calibrate_state(name, cal, fixed, max_nfev=200, n_steps=N_STEPS) -> FitResult:
     build, initial, free, _ = STATE_MODELS[name]
     pars = lmfit.Parameters()
@@ -752,11 +761,8 @@ def calibrate_state(name, cal, fixed, max_nfev=200, n_steps=N_STEPS) -> FitResul
         pars.add("kappa", expr="10**lkappa")
     cols = {e.name: CAL_COLUMNS.get(e.name, ("eta", "ev")) for e in cal}
     xs = {e.name: CAL_X.get(e.name, "ea") for e in cal}
-    # the state models' returns are first order: Richardson-extrapolated driver runs
-    # (``constitutive.run_path``) bring their error to the other models' at these increments
-    sim = driver_simulator(build, n_steps=n_steps, initial=initial, extrapolate=True)
-    return fit_curves(list(cal), sim, pars, columns=cols, x=xs, ci="stderr", name=name,
-                      max_nfev=max_nfev)
+    return fit_curves(list(cal), state_simulator(name, n_steps), pars, columns=cols, x=xs,
+                      ci="stderr", name=name, max_nfev=max_nfev)
 
 
 def cost_per_update(model, series: dict, row=None, n: int = 20000, repeat: int = 3) -> float:

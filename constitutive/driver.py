@@ -409,7 +409,15 @@ def richardson(coarse: DriverResult, fine: DriverResult, dim: int = 3,
     with n and 2n increments: y = 2 y_2n - y_n on the coarse run's rows, for stress,
     strain and void ratio (invariants recomputed from the extrapolated tensors). The
     first-order term of the discretisation error cancels. ``statev``, ``iterations`` and
-    ``time`` are the fine run's at the paired rows."""
+    ``time`` are the fine run's at the paired rows. Both runs must have ended with
+    status 0 (a stopped run's rows end at different points of the path) and ``dim`` be
+    the path's, 2 or 3; ValueError otherwise, or when the runs' segments do not pair."""
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+    for name, r in (("coarse", coarse), ("fine", fine)):
+        if r.status != K.OK:
+            raise ValueError(f"the {name} run stopped (status {r.status}: {r.message}); "
+                             "only complete runs can be extrapolated")
     i = _pair_rows(coarse, fine)
     S = 2.0 * fine.stress[i] - coarse.stress
     E = 2.0 * fine.strain[i] - coarse.strain

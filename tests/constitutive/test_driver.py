@@ -241,3 +241,19 @@ def test_richardson_returns_a_run_that_stops_as_it_ran():
     r = run_path(m, path, sig, sv, n_steps=100, extrapolate=True)
     assert r.status == a.status == K.UNBOUNDED_STRAIN
     assert r.message == a.message and np.array_equal(r.stress, a.stress)
+
+
+def test_richardson_refuses_runs_that_do_not_pair():
+    """``driver.richardson`` on its own: a stopped run, runs of other increments than n and
+    2n, or a dimension other than 2 or 3 is a named ValueError, not a curve."""
+    from grainlaw.constitutive.driver import richardson
+    m, path, sig, sv = _beyond_critical()
+    stopped = run_path(m, path, sig, sv, n_steps=100)
+    ok = run_path(m, P.triaxial_compression(100e3, strain=0.02), sig, sv, n_steps=20)
+    with pytest.raises(ValueError, match="coarse run stopped"):
+        richardson(stopped, ok)
+    with pytest.raises(ValueError, match="do not pair"):
+        richardson(ok, run_path(m, P.triaxial_compression(100e3, strain=0.02), sig, sv,
+                                n_steps=10))
+    with pytest.raises(ValueError, match="dim must be 2 or 3"):
+        richardson(ok, ok, dim=1)
