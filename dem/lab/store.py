@@ -52,6 +52,7 @@ import signal
 import socket
 import subprocess
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -243,6 +244,31 @@ _held_guard = threading.Lock()
 LOCK_NAME = "writer.lock"
 
 
+def _holder_pid(lock_file, wait_s: float = 2.0):
+    """The pid written in a held lock file. The holder writes it just after it takes the
+    lock, so a reader that comes in between finds the file empty or still naming the dead
+    process it took over from: it looks again (every 20 ms, up to ``wait_s``) until the file
+    names a live process, and gives None if it never does."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        pid = None
+        try:
+            pid = int(json.loads(Path(lock_file).read_text() or "{}").get("pid"))
+        except (OSError, ValueError, TypeError, AttributeError):
+            pass
+        if pid is not None and pid > 0:
+            try:
+                os.kill(pid, 0)
+                return pid
+            except PermissionError:
+                return pid
+            except OSError:
+                pass
+        if time.monotonic() >= deadline:
+            return None
+        time.sleep(0.02)
+
+
 @contextmanager
 def folder_lock(directory, on_takeover=None):
     """Hold the writer lock of ``directory`` (created) while the block runs: an exclusive
@@ -280,13 +306,8 @@ def folder_lock(directory, on_takeover=None):
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            fh.seek(0)
-            pid = None
-            try:
-                pid = int(json.loads(fh.read() or "{}").get("pid"))
-            except (ValueError, TypeError, AttributeError):
-                pass
-            raise FolderLocked(d, pid, f) from None
+            fh.close()
+            raise FolderLocked(d, _holder_pid(f), f) from None
         fh.seek(0)
         old = fh.read().strip()
         if old:

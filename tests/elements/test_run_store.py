@@ -142,6 +142,36 @@ def test_lock_held_by_another_process_names_it(tmp_path, holder):
     assert exc.value.pid == p.pid
 
 
+# holds the lock with the dead pid 999999999 still in the file for 0.3 s, then writes its own
+# (what a holder that took over a dead lock looks like to a reader that comes in between)
+HOLD_LATE = """
+import fcntl, json, os, sys, time
+fh = open(sys.argv[1] + "/writer.lock", "a+")
+fh.write(json.dumps(dict(pid=999999999))); fh.flush()
+fcntl.flock(fh, fcntl.LOCK_EX)
+print("held", flush=True)
+time.sleep(0.3)
+fh.seek(0); fh.truncate(); fh.write(json.dumps(dict(pid=os.getpid()))); fh.flush()
+time.sleep(60)
+"""
+
+
+def test_lock_taken_but_pid_not_yet_written_still_names_the_holder(tmp_path):
+    # seen in CI: a second command read the lock file in this window and said "another
+    # process"; it must wait for the holder's pid rather than name a dead one or none
+    p = subprocess.Popen([sys.executable, "-c", HOLD_LATE, str(tmp_path)],
+                         stdout=subprocess.PIPE, text=True, env=_env())
+    try:
+        assert p.stdout.readline().strip() == "held"
+        with pytest.raises(FolderLocked, match=f"being written by process {p.pid}") as exc:
+            with folder_lock(tmp_path):
+                pass
+        assert exc.value.pid == p.pid
+    finally:
+        p.kill()
+        p.wait()
+
+
 def test_dead_writers_lock_is_taken_over_with_a_message(tmp_path, holder):
     p = holder(tmp_path)
     p.send_signal(signal.SIGKILL)
