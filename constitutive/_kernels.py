@@ -1444,10 +1444,43 @@ def implicit_batch_secant(sig, sv, de, props, sig_out, sv_out, D, status):
                                     c)
 
 
-def implicit_kernel(props):
-    """The implicit batch kernel for ``props``: :func:`implicit_batch_secant` for
-    secant_G (props[P_EMODE] = 2), else :func:`implicit_batch_frozen`."""
-    return implicit_batch_secant if props[P_EMODE] == 2.0 else implicit_batch_frozen
+# Serial twins for one point or a few (``update`` of one point, the material-point driver):
+# the parallel loop is a compile of its own and a thread launch per call, both larger than
+# a handful of returns; implicit_step and explicit_update are shared, not compiled again.
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def implicit_serial_frozen(sig, sv, de, props, sig_out, sv_out, D, status):
+    for i in range(sig.shape[0]):
+        status[i] = implicit_update(sig[i], sv[i], de[i], props, sig_out[i], sv_out[i], D[i],
+                                    None)
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
+def implicit_serial_secant(sig, sv, de, props, sig_out, sv_out, D, status):
+    c = _g_over_k(props)
+    for i in range(sig.shape[0]):
+        status[i] = implicit_update(sig[i], sv[i], de[i], props, sig_out[i], sv_out[i], D[i],
+                                    c)
+
+
+#: below this many points a batch runs on the serial twins: one point (``update``, the
+#: driver). Two points of the sand model already run faster in parallel on two threads;
+#: Cam-clay breaks even at 32-64 (docs/performance.md, "Serial twins")
+PARALLEL_MIN_POINTS = 2
+
+
+def serial_for(n) -> bool:
+    """Whether a batch of ``n`` points (None: many) runs on the serial twins."""
+    return n is not None and n < PARALLEL_MIN_POINTS
+
+
+def implicit_kernel(props, n=None):
+    """The implicit batch kernel for ``props`` and ``n`` points (None: many):
+    :func:`implicit_batch_secant` for secant_G (props[P_EMODE] = 2), else
+    :func:`implicit_batch_frozen`; their serial twins where :func:`serial_for`."""
+    serial = serial_for(n)
+    if props[P_EMODE] == 2.0:
+        return implicit_serial_secant if serial else implicit_batch_secant
+    return implicit_serial_frozen if serial else implicit_batch_frozen
 
 
 def implicit_batch(sig, sv, de, props, sig_out, sv_out, D, status):
@@ -1464,6 +1497,18 @@ def explicit_batch(sig, sv, de, props, sig_out, sv_out, D, status):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
+def explicit_serial(sig, sv, de, props, sig_out, sv_out, D, status):
+    for i in range(sig.shape[0]):
+        status[i] = explicit_update(sig[i], sv[i], de[i], props, sig_out[i], sv_out[i], D[i])
+
+
+def explicit_kernel(n=None):
+    """The explicit batch kernel for ``n`` points (None: many): :func:`explicit_batch`, or
+    :func:`explicit_serial` where :func:`serial_for`."""
+    return explicit_serial if serial_for(n) else explicit_batch
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def yield_batch(sig, sv, props, out):
     model = int(props[P_MODEL])
     for i in range(sig.shape[0]):
@@ -1475,19 +1520,21 @@ def yield_batch(sig, sv, props, out):
 # cached wrapper per kernel (a loop compiled with a kernel argument is not cached).
 
 
+# The driver runs one point: on the serial twins (DRIVES is keyed by the kernel
+# batch_kernel_of names, the parallel one).
 @njit(cache=True, error_model="numpy")
 def drive_implicit_frozen(args):
-    return drive(implicit_batch_frozen, args)
+    return drive(implicit_serial_frozen, args)
 
 
 @njit(cache=True, error_model="numpy")
 def drive_implicit_secant(args):
-    return drive(implicit_batch_secant, args)
+    return drive(implicit_serial_secant, args)
 
 
 @njit(cache=True, error_model="numpy")
 def drive_explicit(args):
-    return drive(explicit_batch, args)
+    return drive(explicit_serial, args)
 
 
 DRIVES = {implicit_batch_frozen: drive_implicit_frozen,

@@ -30,7 +30,7 @@ from numba import njit, prange
 
 from ._kernels import (_FM, OK, NO_CONVERGENCE, BAD_INPUT, MAX_SUBSTEPS, LIQUEFIED,
                        VOID_RATIO, NON_FINITE, _finite, _iso_tangent, pegasus_step,
-                       voigt_square)
+                       voigt_square, serial_for)
 from ._driver_kernels import drive
 
 # ---------------------------------------------------------------- layouts
@@ -1226,11 +1226,29 @@ def sand_batch_cutting_plane(sig, sv, de, pr, sig_out, sv_out, D, status):
         status[i] = sand_update(sig[i], sv[i], de[i], pr, sig_out[i], sv_out[i], D[i], 1)
 
 
-def sand_kernel(pr):
-    """The batch kernel of props ``pr``: :func:`sand_batch_cutting_plane` when
-    pr[Q_INTEG] = INTEG_CUTTING_PLANE, else :func:`sand_batch_explicit`."""
-    return (sand_batch_cutting_plane if pr[Q_INTEG] == INTEG_CUTTING_PLANE
-            else sand_batch_explicit)
+# Serial twins for one point or a few (``update`` of one point, the driver): no parallel
+# loop to compile or launch, and the cutting plane's one non-inlined copy of the return
+# (_cp_integrate_call, through sand_update) instead of the batch's inlined one.
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def sand_serial_explicit(sig, sv, de, pr, sig_out, sv_out, D, status):
+    for i in range(sig.shape[0]):
+        status[i] = sand_update(sig[i], sv[i], de[i], pr, sig_out[i], sv_out[i], D[i], None)
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def sand_serial_cutting_plane(sig, sv, de, pr, sig_out, sv_out, D, status):
+    for i in range(sig.shape[0]):
+        status[i] = sand_update(sig[i], sv[i], de[i], pr, sig_out[i], sv_out[i], D[i], 1)
+
+
+def sand_kernel(pr, n=None):
+    """The batch kernel of props ``pr`` for ``n`` points (None: many):
+    :func:`sand_batch_cutting_plane` when pr[Q_INTEG] = INTEG_CUTTING_PLANE, else
+    :func:`sand_batch_explicit`; their serial twins where ``_kernels.serial_for(n)``."""
+    cp = pr[Q_INTEG] == INTEG_CUTTING_PLANE
+    if serial_for(n):
+        return sand_serial_cutting_plane if cp else sand_serial_explicit
+    return sand_batch_cutting_plane if cp else sand_batch_explicit
 
 
 def sand_batch(sig, sv, de, pr, sig_out, sv_out, D, status):
@@ -1251,18 +1269,17 @@ def sand_yield_batch(sig, sv, pr, out):
 
 
 # ====================================================================== driver
-# The driver's Newton loop (``_driver_kernels.drive``) on this module's batch kernels, one
-# cached wrapper per kernel (a loop compiled with a kernel argument is not cached).
-
-
+# The driver's Newton loop (``_driver_kernels.drive``) on one point: the serial twins, one
+# cached wrapper per kernel (a loop compiled with a kernel argument is not cached);
+# DRIVES is keyed by the kernel batch_kernel() names.
 @njit(cache=True, error_model="numpy")
 def drive_explicit(args):
-    return drive(sand_batch_explicit, args)
+    return drive(sand_serial_explicit, args)
 
 
 @njit(cache=True, error_model="numpy")
 def drive_cutting_plane(args):
-    return drive(sand_batch_cutting_plane, args)
+    return drive(sand_serial_cutting_plane, args)
 
 
 DRIVES = {sand_batch_explicit: drive_explicit,

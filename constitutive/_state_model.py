@@ -79,11 +79,14 @@ class StateModel:
         """State parameter psi = e - e_c(p) (Been & Jefferies 1985), p in Pa."""
         return self.csl.psi(e, p)
 
-    def batch_kernel(self, integrator=None):
+    def batch_kernel(self, integrator=None, n=None):
+        """(kernel, props) for :func:`constitutive.model.update_batch` of ``n`` points
+        (None: many; fewer than ``_kernels.PARALLEL_MIN_POINTS``: the serial kernel)."""
         if integrator not in (None, "implicit"):
             raise ValueError(f"integrator must be 'implicit' (or None) for "
                              f"{type(self).__name__}, got {integrator!r}")
-        return self._kernel(), self.props
+        from ._kernels import serial_for
+        return self._kernel(serial_for(n)), self.props
 
     def check_statev(self, statev):
         sv = np.atleast_2d(statev)

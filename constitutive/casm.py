@@ -122,9 +122,9 @@ class SCASM(StateModel):
         """State parameter of the normal compression line, psi_ref ln r (Yu 1998)."""
         return self.psi_ref * math.log(self.r)
 
-    def _kernel(self):
+    def _kernel(self, serial=False):
         from . import _casm_kernels as CK
-        return CK.casm_batch
+        return CK.casm_serial if serial else CK.casm_batch
 
     def _yield_kernel(self):
         from . import _casm_kernels as CK

@@ -339,24 +339,25 @@ def _compile_notice(kernel):
     except Exception:  # noqa: BLE001 - not a Numba dispatcher, or other internals
         return
     import sys
-    print("compiling the constitutive kernels, once: ~1 min (Numba caches them for later "
+    print("compiling the constitutive kernels, once: 10-30 s (Numba caches them for later "
           "runs)", file=sys.stderr, flush=True)
 
 
-def batch_kernel_of(props, integrator: Optional[str] = None):
+def batch_kernel_of(props, integrator: Optional[str] = None, n: Optional[int] = None):
     """(kernel, props array, nstatv) of a model, a props array or a model with kernels of
     its own (``batch_kernel``): the batch kernel :func:`update_batch` and the driver
-    (``constitutive.run_path``) call. ``integrator=None`` is the model's default
-    ("implicit" for the Cam-clay family)."""
+    (``constitutive.run_path``) call for ``n`` points (None: many; fewer than
+    ``_kernels.PARALLEL_MIN_POINTS`` run on the serial twins). ``integrator=None`` is the
+    model's default ("implicit" for the Cam-clay family)."""
     if hasattr(props, "batch_kernel"):
-        kernel, pr = props.batch_kernel(integrator)
+        kernel, pr = props.batch_kernel(integrator, n=n)
         return kernel, pr, props.nstatv
     integrator = "implicit" if integrator is None else integrator
     pr = _props_of(props)
     if integrator == "implicit":
-        return K.implicit_kernel(pr), pr, NSTATV
+        return K.implicit_kernel(pr, n), pr, NSTATV
     if integrator == "explicit":
-        return K.explicit_batch, pr, NSTATV
+        return K.explicit_kernel(n), pr, NSTATV
     raise ValueError(f"integrator must be 'implicit' or 'explicit', got {integrator!r}")
 
 
@@ -379,12 +380,13 @@ def update_batch(stress, statev, dstrain, props, integrator: Optional[str] = Non
     docs/constitutive.md).
 
     ``props`` may also be a model with kernels of its own (``constitutive.sand``): it
-    then supplies ``nstatv``, ``batch_kernel(integrator)`` -> (kernel, props array) and
-    ``check_statev(statev)``; the conventions, checks and status handling are these."""
+    then supplies ``nstatv``, ``batch_kernel(integrator, n)`` -> (kernel, props array) for
+    n points and ``check_statev(statev)``; the conventions, checks and status handling
+    are these."""
     if convention not in ("fe", "soil"):
         raise ValueError(f"convention must be 'fe' or 'soil', got {convention!r}")
-    kernel, pr, nsv = batch_kernel_of(props, integrator)
     sig = np.ascontiguousarray(np.atleast_2d(stress), float)
+    kernel, pr, nsv = batch_kernel_of(props, integrator, sig.shape[0])
     sv = np.ascontiguousarray(np.atleast_2d(statev), float)
     de = np.ascontiguousarray(np.atleast_2d(dstrain), float)
     if (sig.ndim != 2 or sv.ndim != 2 or de.ndim != 2 or sig.shape[1] != 6

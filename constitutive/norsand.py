@@ -99,9 +99,9 @@ class NorSand(StateModel):
         check_range("p_min", self.p_min, 0.0, math.inf, lo_open=True, hi_open=True)
         check_range("H_min", self.H_min, 0.0, math.inf, lo_open=True, hi_open=True)
 
-    def _kernel(self):
+    def _kernel(self, serial=False):
         from . import _norsand_kernels as NK
-        return NK.ns_batch
+        return NK.ns_serial if serial else NK.ns_batch
 
     def _yield_kernel(self):
         from . import _norsand_kernels as NK

@@ -223,9 +223,11 @@ class DafaliasManzari:
             p[k] = v
         return p
 
-    def batch_kernel(self, integrator=None):
-        """(kernel, props) for :func:`constitutive.model.update_batch`: ``integrator``
-        "explicit" (substepping) or "cutting_plane"; None is the model's ``integrator``."""
+    def batch_kernel(self, integrator=None, n=None):
+        """(kernel, props) for :func:`constitutive.model.update_batch` of ``n`` points
+        (None: many; fewer than ``_kernels.PARALLEL_MIN_POINTS``: a serial kernel):
+        ``integrator`` "explicit" (substepping) or "cutting_plane"; None is the model's
+        ``integrator``."""
         if integrator not in (None,) + INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS} (or None) for the "
                              f"sand model, got {integrator!r}")
@@ -233,7 +235,7 @@ class DafaliasManzari:
         if integrator is not None:
             pr[SK.Q_INTEG] = (SK.INTEG_CUTTING_PLANE if integrator == "cutting_plane"
                               else SK.INTEG_EXPLICIT)
-        return SK.sand_kernel(pr), pr
+        return SK.sand_kernel(pr, n), pr
 
     def check_statev(self, statev):
         sv = np.atleast_2d(statev)

@@ -56,7 +56,7 @@ class _FailsOnLargeIncrements:
     def __init__(self, model, limit):
         self.model, self.limit = model, limit
 
-    def batch_kernel(self, integrator=None):
+    def batch_kernel(self, integrator=None, n=None):
         def kernel(sig, sv, de, props, so, svo, D, st):
             K.implicit_batch(sig, sv, de, props, so, svo, D, st)
             bad = np.abs(de).max(axis=1) > self.limit
