@@ -84,7 +84,9 @@ def chart(points, path):
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for model in sorted({p["model"] for p in points}):
         pts = [p for p in points if p["model"] == model]
-        ax.plot([p["compile_s"] for p in pts], [p["updates_per_s"] for p in pts], "o-",
+        # markers only: the points were measured on different days, and a line would read
+        # as a trade-off curve between them
+        ax.plot([p["compile_s"] for p in pts], [p["updates_per_s"] for p in pts], "o",
                 label=model)
         for p in pts:
             ax.annotate(p["label"], (p["compile_s"], p["updates_per_s"]), fontsize=7,
