@@ -1447,6 +1447,8 @@ def implicit_batch_secant(sig, sv, de, props, sig_out, sv_out, D, status):
 # Serial twins for one point or a few (``update`` of one point, the material-point driver):
 # the parallel loop is a compile of its own and a thread launch per call, both larger than
 # a handful of returns; implicit_step and explicit_update are shared, not compiled again.
+# Written out, not made by jitting one loop twice: Numba's cache is keyed by the Python
+# function, not by its parallel flag, so two such dispatchers would share a cache entry.
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def implicit_serial_frozen(sig, sv, de, props, sig_out, sv_out, D, status):
     for i in range(sig.shape[0]):
@@ -1470,7 +1472,11 @@ PARALLEL_MIN_POINTS = 2
 
 def serial_for(n) -> bool:
     """Whether a batch of ``n`` points (None: many) runs on the serial twins."""
-    return n is not None and n < PARALLEL_MIN_POINTS
+    if n is None:
+        return False
+    if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ValueError(f"n (number of points) must be None or an integer >= 0, got {n!r}")
+    return n < PARALLEL_MIN_POINTS
 
 
 def implicit_kernel(props, n=None):

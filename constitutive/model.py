@@ -339,7 +339,7 @@ def _compile_notice(kernel):
     except Exception:  # noqa: BLE001 - not a Numba dispatcher, or other internals
         return
     import sys
-    print("compiling the constitutive kernels, once: 10-30 s (Numba caches them for later "
+    print("compiling the constitutive kernels, once: 10-40 s (Numba caches them for later "
           "runs)", file=sys.stderr, flush=True)
 
 

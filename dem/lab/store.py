@@ -248,15 +248,19 @@ def _holder_pid(lock_file, wait_s: float = 2.0):
     """The pid written in a held lock file. The holder writes it just after it takes the
     lock, so a reader that comes in between finds the file empty or still naming the dead
     process it took over from: it looks again (every 20 ms, up to ``wait_s``) until the file
-    names a live process, and gives None if it never does."""
+    names a live process, and gives None if it never does. A pid written on another host
+    (a shared file system) cannot be checked here and is taken as it stands."""
     deadline = time.monotonic() + wait_s
     while True:
         pid = None
         try:
-            pid = int(json.loads(Path(lock_file).read_text() or "{}").get("pid"))
+            info = json.loads(Path(lock_file).read_text() or "{}")
+            pid = int(info.get("pid"))
         except (OSError, ValueError, TypeError, AttributeError):
             pass
         if pid is not None and pid > 0:
+            if info.get("host", socket.gethostname()) != socket.gethostname():
+                return pid
             try:
                 os.kill(pid, 0)
                 return pid

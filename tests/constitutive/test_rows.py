@@ -35,8 +35,10 @@ def no_kernels(monkeypatch):
     def boom(*a):
         raise AssertionError("a kernel ran on mismatched arrays")
     for mod, names in ((K, ("implicit_batch_frozen", "implicit_batch_secant",
-                            "explicit_batch")),
-                       (SK, ("sand_batch_explicit", "sand_batch_cutting_plane"))):
+                            "explicit_batch", "implicit_serial_frozen",
+                            "implicit_serial_secant", "explicit_serial")),
+                       (SK, ("sand_batch_explicit", "sand_batch_cutting_plane",
+                             "sand_serial_explicit", "sand_serial_cutting_plane"))):
         for nm in names:
             monkeypatch.setattr(mod, nm, boom)
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import warnings
@@ -170,6 +171,17 @@ def test_lock_taken_but_pid_not_yet_written_still_names_the_holder(tmp_path):
     finally:
         p.kill()
         p.wait()
+
+
+def test_holder_pid_of_another_host_is_taken_as_written_and_a_dead_one_is_not(tmp_path):
+    from grainlaw.dem.lab.store import _holder_pid
+    f = tmp_path / "writer.lock"
+    f.write_text(json.dumps(dict(pid=999999999, host="not-" + socket.gethostname())))
+    assert _holder_pid(f, wait_s=0.05) == 999999999   # cannot be checked from here
+    f.write_text(json.dumps(dict(pid=999999999, host=socket.gethostname())))
+    assert _holder_pid(f, wait_s=0.05) is None        # no such process on this host
+    f.write_text(json.dumps(dict(pid=os.getpid(), host=socket.gethostname())))
+    assert _holder_pid(f, wait_s=0.05) == os.getpid()
 
 
 def test_dead_writers_lock_is_taken_over_with_a_message(tmp_path, holder):
