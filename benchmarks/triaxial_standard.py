@@ -7,6 +7,8 @@ Cundall damping 0.2, dt = 1.5076e-6 s; frictionless isotropic compaction to 100 
 
     python benchmarks/triaxial_standard.py --json [--seeds 0-4] [--n 2000] [--out DIR]
     NUMBA_CACHE_DIR=$(mktemp -d) python benchmarks/triaxial_standard.py --compile-only --json
+    python benchmarks/triaxial_standard.py --chart docs/img/dem_cold_start.png \
+        --points docs/img/dem_cold_start_points.json
 
 With one seed (``--seed K``, default 0) it prints one JSON line: wall_s (preparation +
 shearing, s, JIT excluded), compile_s (JIT compile or cache load, wall s; with an empty
@@ -44,7 +46,15 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="directory for the result files")
     ap.add_argument("--compile-only", action="store_true",
                     help="stop after the compilation: print compile_s, compile_cpu_s, kernels")
+    ap.add_argument("--chart", help="write the compile-vs-speed chart to this PNG (no run)")
+    ap.add_argument("--points", help="JSON list of chart points (with --chart)")
     a = ap.parse_args(argv)
+    if a.chart:
+        if not a.points:
+            ap.error("--chart needs --points (a JSON list of measured choices)")
+        with open(a.points) as f:
+            chart(json.load(f), a.chart)
+        return 0
 
     t0 = time.perf_counter()
     c0 = time.process_time()
@@ -99,6 +109,34 @@ def main(argv=None):
         for kk, v in out.items():
             print(f"{kk:>20s}  {v}")
     return 0
+
+
+def chart(points, path):
+    """Cold compile (x, CPU s) against the speed of the steps a choice changes (y, relative
+    to the reference tree), one marker per measured choice: a point carries ``label``,
+    ``compile_cpu_s``, ``speed``, ``kept`` (whether the tree took it) and optionally
+    ``offset`` (of its label, points)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7.2, 4.4))
+    for p in points:
+        # markers only: each point is one tree, not a curve of a tuning knob
+        ax.plot(p["compile_cpu_s"], p["speed"], "o" if p["kept"] else "x",
+                color="C0" if p["kept"] else "C3", ms=8)
+        ax.annotate(p["label"], (p["compile_cpu_s"], p["speed"]), fontsize=7,
+                    xytext=p.get("offset", (5, 4)), textcoords="offset points")
+    ax.axvline(20.0, color="0.5", ls="--")
+    ax.text(20.3, ax.get_ylim()[0], "target 20 s", color="0.4", fontsize=8, va="bottom")
+    ax.set_xlabel("cold compile before the first standard triaxial test, CPU s "
+                  "(2 threads, empty Numba cache)")
+    ax.set_ylabel("speed of the steps it changes / reference (CPU)")
+    ax.set_xlim(0, max(p["compile_cpu_s"] for p in points) * 1.25)
+    ax.set_ylim(0.4, 1.2)
+    ax.grid(alpha=0.3)
+    ax.set_title("DEM cold start: o kept, x measured and not kept", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
 
 
 def parse_seeds(text):

@@ -263,7 +263,7 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
             nb[a] = 3
     nbins = nb[0] * nb[1] * nb[2]
     bin_of = np.empty(n, np.int64)
-    for i in prange(n):
+    for i in range(n):
         bi = 0
         for a in range(3):
             s = hinv[a, 0] * pdat[i, 0] + hinv[a, 1] * pdat[i, 1] + hinv[a, 2] * pdat[i, 2]
@@ -290,7 +290,7 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
     # streams instead of gathering particle rows
     xs = np.empty((n, 4))
     gs = np.empty(n, np.int64)
-    for m in prange(n):
+    for m in range(n):
         i = members[m]
         xs[m, 0] = pdat[i, 0]
         xs[m, 1] = pdat[i, 1]
@@ -362,7 +362,15 @@ def _build_pairs(pdat, grp, h, dim, skin, old_ij, old_hist, old_off, new_ij, new
 
 
 build_pairs = njit(cache=True, error_model="numpy")(renamed(_build_pairs, "build_pairs"))
-build_pairs_parallel = njit(parallel=True, cache=True, error_model="numpy")(
+# Parallel regions only where the user wrote ``prange``, around the bin search and the
+# history merge: the binning and the gather into bin order are O(n) copies (tens of µs
+# between rebuilds 40-130 steps apart), and Numba's conversion of ``np.zeros``, ``np.ones``
+# and ``.copy()`` into parallel loops of their own made five more parallel regions, each
+# outlined and compiled on its own for nothing (docs/performance.md, "DEM cold start").
+build_pairs_parallel = njit(parallel=dict(prange=True, numpy=False, setitem=False,
+                                          reduction=False, comprehension=False,
+                                          inplace_binop=False, stencil=False, fusion=False),
+                            cache=True, error_model="numpy")(
     renamed(_build_pairs, "build_pairs_parallel"))
 
 

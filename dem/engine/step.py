@@ -40,7 +40,7 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
-from numba import njit, prange, uint64
+from numba import int64, njit, prange, uint64
 
 from .cell import inverse3
 from .clumps import body_loads, free_rotation, place_members, quat_matrix, wrap_bodies
@@ -69,6 +69,7 @@ _thread_id = _no_thread
 # the pair loops of one kind of law: frictional, frictionless (``contact.pair_loops``)
 contact_forces = frictionless_forces = rolling_moments = None
 _DAMPED = False                            # that law has dashpots
+_ROLLING = False                           # and rolling resistance (μ_r > 0)
 _BODIES = True                             # the packing has rigid clumps
 
 
@@ -124,6 +125,224 @@ def _reduce(i, o, pair_off, adj_off, adj, frc):
     frc[i, 4] = ty
     frc[i, 5] = tz
     return fx, fy, fz, tx, ty, tz
+
+
+@njit(cache=True, error_model="numpy")
+def _move_chunk(c, nfree, o, pair_off, adj_off, adj, frc, inv, pdat, disp, lgrad, dt, damp,
+                out):
+    """The particles of chunk ``c`` (``PART_CHUNK`` rows): reduce their pair forces
+    (``_reduce``), integrate (``_leapfrog``) and move them with the cell's velocity gradient;
+    ``out`` gets the chunk's kinetic energies, damping work, force sum and two largest
+    squared displacements. One compilation serves both step kernels."""
+    i0 = c * PART_CHUNK
+    i1 = min(nfree, i0 + PART_CHUNK)
+    l00, l01, l02 = lgrad[0, 0], lgrad[0, 1], lgrad[0, 2]
+    l10, l11, l12 = lgrad[1, 0], lgrad[1, 1], lgrad[1, 2]
+    l20, l21, l22 = lgrad[2, 0], lgrad[2, 1], lgrad[2, 2]
+    ket = ker = dd = sumf = dmax = dsec = 0.0
+    for ii in range(i1 - i0):
+        i = uint64(i0) + uint64(ii)
+        fx, fy, fz, tx, ty, tz = _reduce(i, o, pair_off, adj_off, adj, frc)
+        sumf += math.sqrt(fx * fx + fy * fy + fz * fz)
+        imdt = inv[i, 0] * dt
+        iidt = inv[i, 1] * dt
+        m = pdat[i, PM]
+        mi = pdat[i, PI]
+        x0 = pdat[i, 0]
+        x1 = pdat[i, 1]
+        x2 = pdat[i, 2]
+        vx, kx, dx = _leapfrog(fx, pdat[i, PV], imdt, damp)
+        vy, ky, dy = _leapfrog(fy, pdat[i, PV + 1], imdt, damp)
+        vz, kz, dz = _leapfrog(fz, pdat[i, PV + 2], imdt, damp)
+        wx, rx, ex = _leapfrog(tx, pdat[i, PW], iidt, damp)
+        wy, ry, ey = _leapfrog(ty, pdat[i, PW + 1], iidt, damp)
+        wz, rz, ez = _leapfrog(tz, pdat[i, PW + 2], iidt, damp)
+        ket += m * (kx + ky + kz)
+        ker += mi * (rx + ry + rz)
+        dd += dx + dy + dz + ex + ey + ez
+        pdat[i, PV] = vx
+        pdat[i, PV + 1] = vy
+        pdat[i, PV + 2] = vz
+        pdat[i, PW] = wx
+        pdat[i, PW + 1] = wy
+        pdat[i, PW + 2] = wz
+        ux = disp[i, 0] + vx * dt
+        uy = disp[i, 1] + vy * dt
+        uz = disp[i, 2] + vz * dt
+        disp[i, 0] = ux
+        disp[i, 1] = uy
+        disp[i, 2] = uz
+        d2 = ux * ux + uy * uy + uz * uz
+        pdat[i, 0] = x0 + ((l00 * x0 + l01 * x1 + l02 * x2) + vx) * dt
+        pdat[i, 1] = x1 + ((l10 * x0 + l11 * x1 + l12 * x2) + vy) * dt
+        pdat[i, 2] = x2 + ((l20 * x0 + l21 * x1 + l22 * x2) + vz) * dt
+        dmax, dsec = _top2(dmax, dsec, d2)
+    out[0] = 0.5 * ket
+    out[1] = 0.5 * ker
+    out[2] = 0.5 * dt * dd
+    out[3] = sumf
+    out[4] = dmax
+    out[5] = dsec
+
+
+@njit(cache=True, error_model="numpy")
+def _gather(p0, p1, g, pij, pdat, table, lgrad, frictional, damped):
+    """Pairs p0..p1−1 into the chunk scratch ``g`` (column q = p − p0): branch vector
+    (0:3), relative velocity with the affine part (3:6), both spins (6:12, for a
+    frictional loop only), both radii and, with dashpots, the reduced mass."""
+    l00, l01, l02 = lgrad[0, 0], lgrad[0, 1], lgrad[0, 2]
+    l10, l11, l12 = lgrad[1, 0], lgrad[1, 1], lgrad[1, 2]
+    l20, l21, l22 = lgrad[2, 0], lgrad[2, 1], lgrad[2, 2]
+    # unsigned indices spare the negative-index wraparound of every load (the gather is a
+    # quarter of the step)
+    for qq in range(p1 - p0):
+        q = uint64(qq)
+        p = uint64(p0) + q
+        i = uint64(pij[p, 0])
+        j = uint64(pij[p, 1])
+        k = uint64(pij[p, 2])
+        lx = pdat[j, 0] - pdat[i, 0] + table[k, 0]
+        ly = pdat[j, 1] - pdat[i, 1] + table[k, 1]
+        lz = pdat[j, 2] - pdat[i, 2] + table[k, 2]
+        g[0, q] = lx
+        g[1, q] = ly
+        g[2, q] = lz
+        g[3, q] = pdat[j, PV] - pdat[i, PV] + l00 * lx + l01 * ly + l02 * lz
+        g[4, q] = pdat[j, PV + 1] - pdat[i, PV + 1] + l10 * lx + l11 * ly + l12 * lz
+        g[5, q] = pdat[j, PV + 2] - pdat[i, PV + 2] + l20 * lx + l21 * ly + l22 * lz
+        if frictional:   # a frictionless loop does not read the spins
+            g[6, q] = pdat[i, PW]
+            g[7, q] = pdat[i, PW + 1]
+            g[8, q] = pdat[i, PW + 2]
+            g[9, q] = pdat[j, PW]
+            g[10, q] = pdat[j, PW + 1]
+            g[11, q] = pdat[j, PW + 2]
+        g[G_RI, q] = pdat[i, PR]
+        g[G_RJ, q] = pdat[j, PR]
+        if damped:
+            g[G_MSTAR, q] = pdat[i, PM] * pdat[j, PM] / (pdat[i, PM] + pdat[j, PM])
+
+
+@njit(cache=True, error_model="numpy")
+def _install_pairs(cnt, n, pij, hs, pair_off, adj_off, adj, new_ij, scratch, new_off, acc,
+                   spar, disp, hbuild, h):
+    """Make the rebuilt list (``cnt`` pairs in ``new_ij``, ``new_off``, their merged history in
+    ``scratch``) the current one: copy it in, build the adjacency, reset the displacements
+    since the build and keep the cell it was built in; book the rebuild and the locality of
+    the particle order (``acc``); ``n`` particles."""
+    for p in range(cnt):
+        for q in range(3):
+            pij[p, q] = new_ij[p, q]
+        for q in range(hs.shape[0]):
+            hs[q, p] = scratch[q, p]
+    for i in range(n + 1):
+        pair_off[i] = new_off[i]
+    build_adjacency(pij, cnt, n, adj_off, adj)
+    acc[A_NPAIRS] = cnt
+    acc[A_REBUILD] = 0.0
+    acc[A_NREB] += 1.0
+    acc[A_MAXD2] = 0.0
+    acc[A_MAXD2_2] = 0.0
+    # the locality of the order: pairs whose rows lie far apart (an integer count,
+    # so the same for any thread count)
+    if spar[S_REORDER_FACTOR] > 0.0:
+        win = spar[S_REORDER_WINDOW]
+        nfar = 0
+        for p in range(cnt):
+            if pij[p, 1] - pij[p, 0] > win:
+                nfar += 1
+        acc[A_ORDER_FAR] = nfar / max(cnt, 1)
+        if acc[A_ORDER_BASE] < 0.0:
+            acc[A_ORDER_BASE] = acc[A_ORDER_FAR]
+    for i in range(n):
+        disp[i, 0] = 0.0
+        disp[i, 1] = 0.0
+        disp[i, 2] = 0.0
+    for a in range(3):
+        for b in range(3):
+            hbuild[a, b] = h[a, b]
+
+
+@njit(cache=True, error_model="numpy")
+def _book_contacts(tot, acc, lgrad, dt):
+    """The step's contact sums ``tot`` (the chunk sums added up) into the accumulators:
+    Love–Weber stress, elastic energy, friction and viscous dissipation, contact count and
+    force sum, stiffness, slip, and the boundary work of the last interval."""
+    vol = acc[A_VOL]
+    for q in range(9):
+        acc[A_STRESS + q] = tot[q] / vol
+    acc[A_E_EL] = tot[9]
+    acc[A_D_FRIC] += tot[10]
+    acc[A_D_VISC] += tot[11]
+    acc[A_NC] = tot[12]
+    acc[A_SUMFC] = tot[13]
+    for a in range(3):
+        acc[A_STIFF + a] = tot[14 + a] / vol
+    acc[A_SLIP] = tot[17]
+    # boundary work over the last interval, trapezoidal: -(Vσ_prev + Vσ)/2 : L_prev dt
+    w = 0.0
+    for a in range(3):
+        for b in range(3):
+            w -= 0.5 * (acc[A_VSPREV + 3 * a + b] + tot[3 * a + b]) * lgrad[a, b] * dt
+            acc[A_VSPREV + 3 * a + b] = tot[3 * a + b]
+    if acc[A_STEP] > 0:
+        acc[A_W] += w
+
+
+@njit(cache=True, error_model="numpy")
+def _book_motion(cpart, cbody, nmoving, acc):
+    """The chunk sums of the free particles (``cpart``) and of the clumps (``cbody``) into
+    the accumulators, bodies first (a fixed order: the same sums for any thread count):
+    kinetic energies, damping work, unbalanced force over ``nmoving`` movers and the two
+    largest squared displacements since the build."""
+    ket = ker = dd = sumf = dmax = dsec = 0.0
+    for rows in (cbody, cpart):
+        for c in range(rows.shape[0]):
+            ket += rows[c, 0]
+            ker += rows[c, 1]
+            dd += rows[c, 2]
+            sumf += rows[c, 3]
+            dmax, dsec = _top2(dmax, dsec, rows[c, 4])
+            dmax, dsec = _top2(dmax, dsec, rows[c, 5])
+    acc[A_KE_T] = ket
+    acc[A_KE_R] = ker
+    acc[A_D_DAMP] += dd
+    acc[A_SUMFI] = sumf
+    acc[A_MAXD2] = dmax
+    acc[A_MAXD2_2] = dsec
+    if acc[A_NC] > 0 and acc[A_SUMFC] > 0:
+        acc[A_UNBAL] = (sumf / nmoving) / (acc[A_SUMFC] / acc[A_NC])
+    else:
+        acc[A_UNBAL] = 1.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _cell_after(h, lgrad, dt, out):
+    """The cell one step on, h + L h dt, into ``out`` (3 × 3)."""
+    for a in range(3):
+        for b in range(3):
+            s = h[a, b]
+            for k in range(3):
+                s += lgrad[a, k] * h[k, b] * dt
+            out[a, b] = s
+
+
+@njit(cache=True, error_model="numpy")
+def _advance_cell(h, lgrad, dt, dim, tmp, acc):
+    """The cell over one step, h ← h + L h dt (``tmp``: 3 × 3 scratch), its volume, the
+    step count and the time."""
+    _cell_after(h, lgrad, dt, tmp)
+    for a in range(3):
+        for b in range(3):
+            h[a, b] = tmp[a, b]
+    if dim == 3:
+        acc[A_VOL] = abs(h[0, 0] * (h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1])
+                         - h[0, 1] * (h[1, 0] * h[2, 2] - h[1, 2] * h[2, 0])
+                         + h[0, 2] * (h[1, 0] * h[2, 1] - h[1, 1] * h[2, 0]))
+    else:
+        acc[A_VOL] = abs(h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0])
+    acc[A_STEP] += 1.0
+    acc[A_TIME] += dt
 
 
 class StepConfig(NamedTuple):
@@ -191,7 +410,7 @@ def _advance(nsteps, cfg, gs, st):
     for i in range(n):
         rmax = max(rmax, pdat[i, PR])
     lmax = 2.0 * rmax + skin
-    rolling = lp[LAW_MU_R] > 0.0
+    rolling = _ROLLING
     damped = _DAMPED
     # a compile-time constant: Numba prunes the body loops (and their parallel regions)
     # from the compilations for spheres only
@@ -245,80 +464,21 @@ def _advance(nsteps, cfg, gs, st):
                 acc[A_NPAIRS] = npairs_old
                 acc[A_REBUILD] = float(cnt)
                 return ST_PAIR_CAPACITY
-            for p in range(cnt):
-                for q in range(3):
-                    pij[p, q] = new_ij[p, q]
-                for q in range(hs.shape[0]):
-                    hs[q, p] = scratch[q, p]
-            for i in range(n + 1):
-                pair_off[i] = new_off[i]
-            build_adjacency(pij, cnt, n, adj_off, adj)
-            acc[A_NPAIRS] = cnt
-            acc[A_REBUILD] = 0.0
-            acc[A_NREB] += 1.0
-            acc[A_MAXD2] = 0.0
-            acc[A_MAXD2_2] = 0.0
-            # the locality of the order: pairs whose rows lie far apart (an integer count,
-            # so the same for any thread count)
-            if spar[S_REORDER_FACTOR] > 0.0:
-                win = spar[S_REORDER_WINDOW]
-                nfar = 0
-                for p in range(cnt):
-                    if pij[p, 1] - pij[p, 0] > win:
-                        nfar += 1
-                acc[A_ORDER_FAR] = nfar / max(cnt, 1)
-                if acc[A_ORDER_BASE] < 0.0:
-                    acc[A_ORDER_BASE] = acc[A_ORDER_FAR]
-            for i in range(n):
-                disp[i, 0] = 0.0
-                disp[i, 1] = 0.0
-                disp[i, 2] = 0.0
-            for a in range(3):
-                for b in range(3):
-                    hbuild[a, b] = h[a, b]
+            _install_pairs(cnt, n, pij, hs, pair_off, adj_off, adj, new_ij, scratch, new_off,
+                           acc, spar, disp, hbuild, h)
         npairs = int(acc[A_NPAIRS])
         image_shifts(h, table)
 
         # ---- pair forces ------------------------------------------------------------
         nchunk = (npairs + PAIR_CHUNK - 1) // PAIR_CHUNK
         cacc = cacc_all[:nchunk]
-        l00, l01, l02 = lgrad[0, 0], lgrad[0, 1], lgrad[0, 2]
-        l10, l11, l12 = lgrad[1, 0], lgrad[1, 1], lgrad[1, 2]
-        l20, l21, l22 = lgrad[2, 0], lgrad[2, 1], lgrad[2, 2]
         for c in prange(nchunk):
             p0 = c * PAIR_CHUNK
             p1 = min(npairs, p0 + PAIR_CHUNK)
-            # gather (scalar) into this thread's scratch, then the branch-free force loop
-            tid = _thread_id()
-            g = gs[tid]
-            # unsigned indices spare the negative-index wraparound of every load (the
-            # gather is a quarter of the step)
-            for qq in range(p1 - p0):
-                q = uint64(qq)
-                p = uint64(p0) + q
-                i = uint64(pij[p, 0])
-                j = uint64(pij[p, 1])
-                k = uint64(pij[p, 2])
-                lx = pdat[j, 0] - pdat[i, 0] + table[k, 0]
-                ly = pdat[j, 1] - pdat[i, 1] + table[k, 1]
-                lz = pdat[j, 2] - pdat[i, 2] + table[k, 2]
-                g[0, q] = lx
-                g[1, q] = ly
-                g[2, q] = lz
-                g[3, q] = pdat[j, PV] - pdat[i, PV] + l00 * lx + l01 * ly + l02 * lz
-                g[4, q] = pdat[j, PV + 1] - pdat[i, PV + 1] + l10 * lx + l11 * ly + l12 * lz
-                g[5, q] = pdat[j, PV + 2] - pdat[i, PV + 2] + l20 * lx + l21 * ly + l22 * lz
-                if frictional:   # a frictionless loop does not read the spins
-                    g[6, q] = pdat[i, PW]
-                    g[7, q] = pdat[i, PW + 1]
-                    g[8, q] = pdat[i, PW + 2]
-                    g[9, q] = pdat[j, PW]
-                    g[10, q] = pdat[j, PW + 1]
-                    g[11, q] = pdat[j, PW + 2]
-                g[G_RI, q] = pdat[i, PR]
-                g[G_RJ, q] = pdat[j, PR]
-                if damped:
-                    g[G_MSTAR, q] = pdat[i, PM] * pdat[j, PM] / (pdat[i, PM] + pdat[j, PM])
+            # this thread's scratch: the thread id is read here, in the parallel region,
+            # never in a function it calls (see ``kernel``)
+            g = gs[_thread_id()]
+            _gather(p0, p1, g, pij, pdat, table, lgrad, frictional, damped)
             if frictional:
                 contact_forces(lp, dt, p0, p1, g, hs, o, cacc[c])
             else:
@@ -341,25 +501,7 @@ def _advance(nsteps, cfg, gs, st):
             for b in range(nb):
                 for q in range(9):
                     tot[q] -= bsum[b, BS_C + q]
-        vol = acc[A_VOL]
-        for q in range(9):
-            acc[A_STRESS + q] = tot[q] / vol
-        acc[A_E_EL] = tot[9]
-        acc[A_D_FRIC] += tot[10]
-        acc[A_D_VISC] += tot[11]
-        acc[A_NC] = tot[12]
-        acc[A_SUMFC] = tot[13]
-        for a in range(3):
-            acc[A_STIFF + a] = tot[14 + a] / vol
-        acc[A_SLIP] = tot[17]
-        # boundary work over the last interval, trapezoidal: -(Vσ_prev + Vσ)/2 : L_prev dt
-        w = 0.0
-        for a in range(3):
-            for b in range(3):
-                w -= 0.5 * (acc[A_VSPREV + 3 * a + b] + tot[3 * a + b]) * lgrad[a, b] * dt
-                acc[A_VSPREV + 3 * a + b] = tot[3 * a + b]
-        if acc[A_STEP] > 0:
-            acc[A_W] += w
+        _book_contacts(tot, acc, lgrad, dt)
 
         # ---- servo: velocity gradient for the interval n -> n+1 ---------------------
         tg = servo_rates(acc, lgrad, mode, target, rate, spar, dim, dt)
@@ -369,72 +511,15 @@ def _advance(nsteps, cfg, gs, st):
 
         # ---- reduce forces per particle and integrate -------------------------------
         for c in prange(nchunk_part):
-            i0 = c * PART_CHUNK
-            i1 = min(nfree, i0 + PART_CHUNK)
-            ket = 0.0
-            ker = 0.0
-            dd = 0.0
-            sumf = 0.0
-            dmax = 0.0
-            dsec = 0.0
-            for ii in range(i1 - i0):
-                i = uint64(i0) + uint64(ii)
-                fx, fy, fz, tx, ty, tz = _reduce(i, o, pair_off, adj_off, adj, frc)
-                sumf += math.sqrt(fx * fx + fy * fy + fz * fz)
-                imdt = inv[i, 0] * dt
-                iidt = inv[i, 1] * dt
-                m = pdat[i, PM]
-                mi = pdat[i, PI]
-                x0 = pdat[i, 0]
-                x1 = pdat[i, 1]
-                x2 = pdat[i, 2]
-                vx, kx, dx = _leapfrog(fx, pdat[i, PV], imdt, damp)
-                vy, ky, dy = _leapfrog(fy, pdat[i, PV + 1], imdt, damp)
-                vz, kz, dz = _leapfrog(fz, pdat[i, PV + 2], imdt, damp)
-                wx, rx, ex = _leapfrog(tx, pdat[i, PW], iidt, damp)
-                wy, ry, ey = _leapfrog(ty, pdat[i, PW + 1], iidt, damp)
-                wz, rz, ez = _leapfrog(tz, pdat[i, PW + 2], iidt, damp)
-                ket += m * (kx + ky + kz)
-                ker += mi * (rx + ry + rz)
-                dd += dx + dy + dz + ex + ey + ez
-                pdat[i, PV] = vx
-                pdat[i, PV + 1] = vy
-                pdat[i, PV + 2] = vz
-                pdat[i, PW] = wx
-                pdat[i, PW + 1] = wy
-                pdat[i, PW + 2] = wz
-                ux = disp[i, 0] + vx * dt
-                uy = disp[i, 1] + vy * dt
-                uz = disp[i, 2] + vz * dt
-                disp[i, 0] = ux
-                disp[i, 1] = uy
-                disp[i, 2] = uz
-                d2 = ux * ux + uy * uy + uz * uz
-                pdat[i, 0] = x0 + ((l00 * x0 + l01 * x1 + l02 * x2) + vx) * dt
-                pdat[i, 1] = x1 + ((l10 * x0 + l11 * x1 + l12 * x2) + vy) * dt
-                pdat[i, 2] = x2 + ((l20 * x0 + l21 * x1 + l22 * x2) + vz) * dt
-                dmax, dsec = _top2(dmax, dsec, d2)
-            cpart[c, 0] = 0.5 * ket
-            cpart[c, 1] = 0.5 * ker
-            cpart[c, 2] = 0.5 * dt * dd
-            cpart[c, 3] = sumf
-            cpart[c, 4] = dmax
-            cpart[c, 5] = dsec
+            # int64: the parallel loop's index is unsigned, a serial one's signed; one type,
+            # one compilation of the chunk function
+            _move_chunk(int64(c), nfree, o, pair_off, adj_off, adj, frc, inv, pdat, disp,
+                        lgrad, dt, damp, cpart[c])
         if bodies:
-            for a in range(3):
-                for b in range(3):
-                    s = h[a, b]
-                    for k in range(3):
-                        s += lgrad[a, k] * h[k, b] * dt
-                    hn[a, b] = s
+            _cell_after(h, lgrad, dt, hn)
             for c in prange(nchunk_body):
                 rot = rots[c]
-                ket = 0.0
-                ker = 0.0
-                dd = 0.0
-                sumf = 0.0
-                dmax = 0.0
-                dsec = 0.0
+                ket = ker = dd = sumf = dmax = dsec = 0.0
                 for b in range(c * BODY_CHUNK, min(nb, (c + 1) * BODY_CHUNK)):
                     fx = bsum[b, BS_F]
                     fy = bsum[b, BS_F + 1]
@@ -502,56 +587,10 @@ def _advance(nsteps, cfg, gs, st):
                 cbody[c, 3] = sumf
                 cbody[c, 4] = dmax
                 cbody[c, 5] = dsec
-        ket = 0.0
-        ker = 0.0
-        dd = 0.0
-        sumf = 0.0
-        dmax = 0.0
-        dsec = 0.0
-        for c in range(nchunk_body):
-            ket += cbody[c, 0]
-            ker += cbody[c, 1]
-            dd += cbody[c, 2]
-            sumf += cbody[c, 3]
-            dmax, dsec = _top2(dmax, dsec, cbody[c, 4])
-            dmax, dsec = _top2(dmax, dsec, cbody[c, 5])
-        for c in range(nchunk_part):
-            ket += cpart[c, 0]
-            ker += cpart[c, 1]
-            dd += cpart[c, 2]
-            sumf += cpart[c, 3]
-            dmax, dsec = _top2(dmax, dsec, cpart[c, 4])
-            dmax, dsec = _top2(dmax, dsec, cpart[c, 5])
-        acc[A_KE_T] = ket
-        acc[A_KE_R] = ker
-        acc[A_D_DAMP] += dd
-        acc[A_SUMFI] = sumf
-        acc[A_MAXD2] = dmax
-        acc[A_MAXD2_2] = dsec
-        if acc[A_NC] > 0 and acc[A_SUMFC] > 0:
-            acc[A_UNBAL] = (sumf / (nfree + nb)) / (acc[A_SUMFC] / acc[A_NC])
-        else:
-            acc[A_UNBAL] = 1.0
-
+        _book_motion(cpart, cbody, nfree + nb, acc)
         # ---- cell --------------------------------------------------------------------
-        for a in range(3):
-            for b in range(3):
-                s = h[a, b]
-                for k in range(3):
-                    s += lgrad[a, k] * h[k, b] * dt
-                tmp[a, b] = s
-        for a in range(3):
-            for b in range(3):
-                h[a, b] = tmp[a, b]
-        if dim == 3:
-            acc[A_VOL] = abs(h[0, 0] * (h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1])
-                             - h[0, 1] * (h[1, 0] * h[2, 2] - h[1, 2] * h[2, 0])
-                             + h[0, 2] * (h[1, 0] * h[2, 1] - h[1, 1] * h[2, 0]))
-        else:
-            acc[A_VOL] = abs(h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0])
-        acc[A_STEP] += 1.0
-        acc[A_TIME] += dt
-        if not math.isfinite(ket + ker + acc[A_E_EL]):
+        _advance_cell(h, lgrad, dt, dim, tmp, acc)
+        if not math.isfinite(acc[A_KE_T] + acc[A_KE_R] + acc[A_E_EL]):
             return ST_NON_FINITE
         if stop_reached(acc, h, hstart, mode, tg, spar, dim):
             return ST_STOPPED
@@ -562,7 +601,9 @@ def _advance(nsteps, cfg, gs, st):
 # compilation avoids waking threads for small systems or single-thread runs, and both give
 # bit-identical results (the chunking is the same); the law's kind and dashpot switch are
 # compile-time constants so that the force loop computes only what its law needs
-# (``contact.pair_loops``). Friction is a run-time switch between two force loops compiled
+# (``contact.pair_loops``), and so is rolling resistance (a law without it compiles no
+# rolling loop; a run that adds it to a prepared sample compiles a second kernel). Friction
+# is a run-time switch between two force loops compiled
 # into the one kernel (the frictionless one, without spins, tangential springs and torques,
 # is cheaper per step): a frictionless compaction and the frictional test after it share
 # one compilation of the step, which is most of the compile time (docs/performance.md,
@@ -586,17 +627,20 @@ def kernel(parallel: bool, lp, bodies: bool = False):
     every shear force to zero: the same forces, but stored shear histories are released
     and their energy booked as slip work); else the frictionless one."""
     kind, damped, _ = law_kind(lp)
-    key = (bool(parallel), kind, damped, bool(bodies))
+    rolling = bool(lp[LAW_MU_R] > 0.0)
+    key = (bool(parallel), kind, damped, rolling, bool(bodies))
     if key not in _kernels:
-        forces, rolling = pair_loops(kind, damped, True)
+        forces, moments = pair_loops(kind, damped, True)
         frictionless, _ = pair_loops(kind, damped, False)
         name = ("advance_" + ("parallel_" if parallel else "serial_") + LAW_KINDS[kind]
-                + ("_damped" if damped else "") + ("_clumps" if bodies else ""))
+                + ("_damped" if damped else "") + ("_rolling" if rolling else "")
+                + ("_clumps" if bodies else ""))
         if parallel:
             extra = dict(_thread_id=numba.get_thread_id, build_pairs=build_pairs_parallel)
         else:
             extra = dict(_thread_id=_no_thread)
         _kernels[key] = njit(parallel=bool(parallel), cache=True, error_model="numpy")(
             renamed(_advance, name, contact_forces=forces, frictionless_forces=frictionless,
-                    rolling_moments=rolling, _DAMPED=damped, _BODIES=bool(bodies), **extra))
+                    rolling_moments=moments, _DAMPED=damped, _ROLLING=rolling,
+                    _BODIES=bool(bodies), **extra))
     return _kernels[key]

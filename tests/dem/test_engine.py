@@ -106,6 +106,10 @@ def test_energy_balance_of_dense_frictional_packing_3d(packing3d, rolling):
     assert sim.strain()[0, 0] > 0.05
     assert work > 0 and e1["friction"] - e0["friction"] > 0.1 * work
     assert abs(residual) < 1e-3 * work, (residual / work, e1)
+    # rolling resistance added to a sample prepared without it: the run switched to the
+    # kernel with the rolling loop (a compile-time switch), which stored rolling moments
+    npairs = int(sim.state.acc[L.A_NPAIRS])
+    assert (np.abs(sim.state.hs[3:6, :npairs]).max() > 0) == rolling
 
 
 def test_energy_balance_of_dense_frictional_packing_2d(packing2d):

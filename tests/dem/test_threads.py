@@ -216,7 +216,7 @@ def test_threads_from_numba_come_back_after_a_retiming_within_one_run_call(monke
 
 _ONE_KERNEL = r"""
 import json
-from grainlaw.dem.engine import threads as T, step, pairs
+from grainlaw.dem.engine import threads as T, step, pairs, contact
 from grainlaw.dem.engine import Simulation, ContactLaw, LinearNormal, CoulombTangential
 from grainlaw.dem.lab.packing import random_packing
 T._health = {"layer": "omp", "launch_cost_s": 1.6e-6, "fast": True, "reason": "ok",
@@ -236,7 +236,8 @@ sim._cost = {"parallel": 0.5, "serial": 1.0}   # and now the one-thread steps lo
 sim.run(60)
 used.append((sim.threading()["threads"], sim.threading()["compilation"]))
 print(json.dumps({"kernels": [list(k) for k in step._kernels], "used": used,
-                  "serial_build": len(pairs.build_pairs.overloads)}))
+                  "serial_build": len(pairs.build_pairs.overloads),
+                  "rolling_loop": sum(len(f.overloads) for f in contact._rolling_loops.values())}))
 """
 
 
@@ -245,15 +246,17 @@ def test_a_run_compiles_only_the_kernel_it_uses():
     """A fresh process that steps 1200 spheres without friction on two threads, then with
     friction on one thread (auto mode, the parallel steps made to look slow), then on two
     again (the one-thread steps made to look slow), asks for one
-    step kernel: the parallel compilation for a linear undamped law without clump loops,
-    which serves both laws and both thread counts; the serial pair build is never compiled.
-    Fails if a thread count, the friction or the clump switch asks for a compilation of its
-    own (each one is 10–30 s of compiling on a fresh install)."""
+    step kernel: the parallel compilation for a linear undamped law without rolling
+    resistance or clump loops, which serves both laws and both thread counts; neither the
+    serial pair build nor the rolling loop is compiled. Fails if a thread count, the
+    friction or the clump switch asks for a compilation of its own (each one is 10–30 s of
+    compiling on a fresh install), or if a law without rolling resistance compiles its loop."""
     r = subprocess.run([sys.executable, "-c", _ONE_KERNEL], capture_output=True, text=True,
                        env=dict(os.environ, NUMBA_NUM_THREADS="2"), timeout=900)
     assert r.returncode == 0, r.stderr[-2000:]
     d = json.loads(r.stdout.strip().splitlines()[-1])
-    assert d["kernels"] == [[True, 0, False, False]]
+    assert d["kernels"] == [[True, 0, False, False, False]]
     # back to two threads after the one-thread steps: Numba's thread count is given back
     assert d["used"] == [[2, "parallel"], [1, "parallel"], [2, "parallel"]]
     assert d["serial_build"] == 0
+    assert d["rolling_loop"] == 0
