@@ -620,7 +620,9 @@ _kernels = {}
 
 def kernel(parallel: bool, lp, bodies: bool = False):
     """The step kernel (``_advance``) compiled for the packed law ``lp`` (its kind and
-    dashpot switch: ``contact.law_kind``), parallel or serial, with or without the loops of
+    dashpot switch: ``contact.law_kind``; whether it has rolling resistance, μ_r > 0: a
+    compilation without the rolling loop must not be given a law with it), parallel or
+    serial, with or without the loops of
     rigid clumps (``bodies``: the state has clump bodies; a compilation without them must be
     given none). Its ``StepConfig.frictional`` picks the force loop: the frictional one for a
     law with μ > 0 or rolling resistance, and once after friction is removed (μ = 0 caps
