@@ -189,7 +189,9 @@ def _move_chunk(c, nfree, o, pair_off, adj_off, adj, frc, inv, pdat, disp, lgrad
 def _gather(p0, p1, g, pij, pdat, table, lgrad, frictional, damped):
     """Pairs p0..p1−1 into the chunk scratch ``g`` (column q = p − p0): branch vector
     (0:3), relative velocity with the affine part (3:6), both spins (6:12, for a
-    frictional loop only), both radii and, with dashpots, the reduced mass."""
+    frictional loop only), both radii and, with dashpots, the reduced mass. ``damped`` is a
+    run-time switch here, not a compile-time one as in the force loops: one compilation
+    serves every law, for one predictable branch per pair."""
     l00, l01, l02 = lgrad[0, 0], lgrad[0, 1], lgrad[0, 2]
     l10, l11, l12 = lgrad[1, 0], lgrad[1, 1], lgrad[1, 2]
     l20, l21, l22 = lgrad[2, 0], lgrad[2, 1], lgrad[2, 2]
