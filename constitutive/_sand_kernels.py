@@ -37,8 +37,8 @@ from ._driver_kernels import drive
 (Q_G0, Q_NU, Q_M, Q_C, Q_LAMC, Q_EC0, Q_XI, Q_MCONE, Q_H0, Q_CH, Q_NB, Q_A0, Q_ND,
  Q_ZMAX, Q_CZ, Q_PA, Q_PMIN, Q_KF, Q_CF, Q_STOL, Q_FTOL, Q_MAXSTEPS, Q_UTOL,
  Q_TANG, Q_INTEG, Q_CPIT, Q_CPSPLIT, Q_CPTOL, Q_CPMID, Q_CPETOL, Q_CPLINE, Q_CPDP,
- Q_NE, Q_CNB, Q_NP) = range(35)
-NQ = 35
+ Q_NE, Q_CNB, Q_NP, Q_EG, Q_CK) = range(37)
+NQ = 37
 SPLIT = -1           # internal status of _cp_step: the increment is too large, subdivide
 TANGENT_CONTINUUM, TANGENT_ALGORITHMIC = 0, 1     # values of props[Q_TANG]
 INTEG_EXPLICIT, INTEG_CUTTING_PLANE = 0, 1        # values of props[Q_INTEG]
@@ -85,13 +85,34 @@ def _pressure_factor(x, ne):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
-def moduli(p, e, pr):
-    """Hypoelastic moduli (Pa): G = G0 p_a (2.97 - e)^2/(1 + e) (p/p_a)^n_e,
+def _state_factor(e, y, p, pr):
+    """(e_g - e)^2/(1 + e) / (1 + c_k eta^2) of the elastic moduli, eta = q/p of the
+    stress in y[0:6] (tensor shear components) at mean stress p > 0: Hardin's void-ratio
+    function with e_g (2.97 in Dafalias & Manzari 2004) and the DEM's loss of stiffness
+    under a deviatoric stress (c_k = 0 in the paper; docs/heldout.md, "stiffness
+    probes")."""
+    f = (pr[Q_EG] - e) ** 2 / (1.0 + e)
+    ck = pr[Q_CK]
+    if ck == 0.0:
+        return f
+    s2 = 0.0
+    for i in range(3):
+        d = y[i] - p
+        s2 += d * d
+    s2 += 2.0 * (y[3] * y[3] + y[4] * y[4] + y[5] * y[5])
+    return f / (1.0 + ck * 1.5 * s2 / (p * p))
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
+def moduli(p, e, pr, y):
+    """Hypoelastic moduli (Pa) at mean stress p, void ratio e and the stress y[0:6]:
+    G = G0 p_a (e_g - e)^2/(1 + e) (p/p_a)^n_e / (1 + c_k eta^2),
     K = 2(1 + nu)/(3(1 - 2 nu)) G, p floored at p_min. Dafalias & Manzari (2004) have
-    n_e = 1/2; a packing of linear springs has n_e ≈ 0.05–0.2 (docs/heldout.md)."""
+    n_e = 1/2, e_g = 2.97, c_k = 0; a packing of linear springs has n_e ≈ 0.05–0.2
+    (docs/heldout.md)."""
     pa = pr[Q_PA]
     pp = max(p, pr[Q_PMIN])
-    G = pr[Q_G0] * pa * (2.97 - e) ** 2 / (1.0 + e) * _pressure_factor(pp / pa, pr[Q_NE])
+    G = pr[Q_G0] * pa * _state_factor(e, y, pp, pr) * _pressure_factor(pp / pa, pr[Q_NE])
     nu = pr[Q_NU]
     return G, 2.0 * (1.0 + nu) / (3.0 * (1.0 - 2.0 * nu)) * G
 
@@ -169,7 +190,8 @@ def _plastic(y, ain, pr, w, stiff=True):
     lp = math.log(max(p, pr[Q_PMIN]) / pa)
     sp = math.sqrt(max(p, pr[Q_PMIN]) / pa)
     ne = pr[Q_NE]
-    G = pr[Q_G0] * pa * (2.97 - e) ** 2 / (1.0 + e) * (sp if ne == 0.5 else math.exp(ne * lp))
+    G = (pr[Q_G0] * pa * _state_factor(e, y, max(p, pr[Q_PMIN]), pr)
+         * (sp if ne == 0.5 else math.exp(ne * lp)))
     nu = pr[Q_NU]
     K = 2.0 * (1.0 + nu) / (3.0 * (1.0 - 2.0 * nu)) * G
     c = pr[Q_C]
@@ -304,7 +326,7 @@ def _rate(y, ain, de, pr, w, dy):
             return 1
         G, K = w[22], w[23]
     else:
-        G, K = moduli(p, y[Y_E], pr)
+        G, K = moduli(p, y[Y_E], pr, y)
     _elastic_rate(y, de, G, K, dy)
     return 0
 
@@ -332,7 +354,7 @@ def _project(y, pr, d):
 def _elastic_to(y, de, a, pr, out):
     """Forward-Euler elastic state after the fraction a of de (for the intersection)."""
     p = (y[0] + y[1] + y[2]) / 3.0
-    G, K = moduli(p, y[Y_E], pr)
+    G, K = moduli(p, y[Y_E], pr, y)
     dev = a * (de[0] + de[1] + de[2])
     d3 = dev / 3.0
     for i in range(NY):
@@ -424,7 +446,7 @@ def _tangent(y, ain, pr, w, D, plastic):
         _tangent_w(w, D)
         return
     p = (y[0] + y[1] + y[2]) / 3.0
-    G, K = moduli(p, y[Y_E], pr)
+    G, K = moduli(p, y[Y_E], pr, y)
     _iso_tangent(D, K, G, 1.0)
 
 
@@ -632,10 +654,10 @@ def _integrate(sig, sv, de, pr, sig_out, sv_out, D):
                 else:
                     _elastic_rate(y2, dsub, w2[22], w2[23], d2)
             else:
-                G2, K2 = moduli(p2, y2[Y_E], pr)
+                G2, K2 = moduli(p2, y2[Y_E], pr, y2)
                 _elastic_rate(y2, dsub, G2, K2, d2)
         else:
-            G2, K2 = moduli(p2, y2[Y_E], pr)
+            G2, K2 = moduli(p2, y2[Y_E], pr, y2)
             _elastic_rate(y2, dsub, G2, K2, d2)
         # relative error of stress and back-stress ratio (scaled by p and by the cone)
         es = 0.0
@@ -774,7 +796,7 @@ def _cp_predictor(y, de, pr):
     e0 = y[Y_E]
     dev = de[0] + de[1] + de[2]
     e1 = (1.0 + e0) * math.exp(-dev) - 1.0
-    G, K = moduli(p0, 0.5 * (e0 + e1), pr)
+    G, K = moduli(p0, 0.5 * (e0 + e1), pr, y)
     ne = pr[Q_NE]
     if ne == 0.5:
         s0 = math.sqrt(max(p0, pr[Q_PMIN]))
@@ -1133,7 +1155,7 @@ def _cp_integrate(sig, sv, de, pr, sig_out, sv_out, D, y, ain, w, dy, zero, ntr,
     if plastic:
         _tangent_w(w, D)
     else:
-        G, K = moduli((y[0] + y[1] + y[2]) / 3.0, y[Y_E], pr)
+        G, K = moduli((y[0] + y[1] + y[2]) / 3.0, y[Y_E], pr, y)
         _iso_tangent(D, K, G, 1.0)
     return OK
 

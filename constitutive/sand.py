@@ -10,7 +10,8 @@ as for the Cam-clay family, and :func:`constitutive.run_path` drives it.
 The model (p in Pa, r = s/p, alpha the deviatoric back-stress ratio, n the unit normal
 (r - alpha)/||r - alpha||, psi = e - e_c(p) the state parameter of Been & Jefferies 1985):
 
-* elasticity G = G0 p_a (2.97 - e)^2/(1 + e) (p/p_a)^(1/2), K = 2(1+nu)/(3(1-2nu)) G;
+* elasticity G = G0 p_a (2.97 - e)^2/(1 + e) (p/p_a)^(1/2), K = 2(1+nu)/(3(1-2nu)) G
+  (eq. 16; the options ``e_g``, ``n_e``, ``c_k`` below generalise it);
 * critical-state line e_c = e_c0 - lambda_c (p/p_a)^xi (Li & Wang 1998;
   :class:`constitutive.csl.PowerCSL`);
 * yield surface, a narrow cone: f = ||s - p alpha|| - sqrt(2/3) m p = 0;
@@ -105,6 +106,14 @@ class DafaliasManzari:
     ``n_p`` -- the dilatancy's own pressure dependence, A_d = A0 (1 + <z:n>)(p/p_a)^-n_p,
     [-1, 1] (the paper has 0): at the same eta and psi a dense DEM sample dilates a third
     less undrained, at higher p, than drained (docs/heldout.md).
+
+    Two more of the elasticity, measured on the DEM by stiffness probes
+    (docs/heldout.md): ``e_g`` -- the constant of Hardin's void-ratio function
+    (e_g - e)^2/(1 + e) in G and K, (0, 10] and above every void ratio the point reaches
+    (the paper's 2.97 is Hardin's for angular sands); ``c_k`` -- the moduli divided by
+    1 + c_k eta^2, eta = q/p, [0, 10] (the paper has 0): a granular packing loses contacts
+    normal to the minor stress and softens under a deviatoric stress, at constant void
+    ratio too.
     """
     G0: float = 125.0
     nu: float = 0.05
@@ -141,6 +150,8 @@ class DafaliasManzari:
     n_e: float = 0.5
     c_nb: float = 1.0
     n_p: float = 0.0
+    e_g: float = 2.97
+    c_k: float = 0.0
 
     nstatv = NSTATV_SAND
     statev_names = STATEV_NAMES_SAND
@@ -167,6 +178,8 @@ class DafaliasManzari:
         check_range("n_e", self.n_e, 0.0, 1.0, lo_open=False, hi_open=True)
         check_range("c_nb", self.c_nb, 0.0, 2.0, lo_open=True, hi_open=False)
         check_range("n_p", self.n_p, -1.0, 1.0, lo_open=False, hi_open=False)
+        check_range("e_g", self.e_g, 0.0, 10.0, lo_open=True, hi_open=False)
+        check_range("c_k", self.c_k, 0.0, 10.0, lo_open=False, hi_open=False)
         check_range("h0", self.h0, 0.0, math.inf, lo_open=True, hi_open=True)
         check_range("c_h", self.c_h, 0.0, math.inf, lo_open=False, hi_open=True)
         check_range("n_b", self.n_b, 0.0, math.inf, lo_open=False, hi_open=True)
@@ -219,7 +232,8 @@ class DafaliasManzari:
                      (SK.Q_CPTOL, self.cp_tol), (SK.Q_CPMID, float(bool(self.cp_midpoint))),
                      (SK.Q_CPETOL, self.cp_etol), (SK.Q_CPLINE, self.cp_line),
                      (SK.Q_CPDP, self.cp_dp), (SK.Q_NE, self.n_e),
-                     (SK.Q_CNB, self.c_nb), (SK.Q_NP, self.n_p)):
+                     (SK.Q_CNB, self.c_nb), (SK.Q_NP, self.n_p), (SK.Q_EG, self.e_g),
+                     (SK.Q_CK, self.c_k)):
             p[k] = v
         return p
 
@@ -261,6 +275,9 @@ class DafaliasManzari:
         the fabric F = F0 r/||r|| -- the fabric a sample consolidated along its present
         stress ratio (e.g. K0) would carry; 0 for an isotropic stress."""
         sig, p = initial_stress(p0, e0, q0, stress, self.p_min)
+        if not e0 < self.e_g:
+            raise ValueError(f"e0 = {e0!r} must be below e_g = {self.e_g!r}, the constant of "
+                             "the elastic void-ratio function (allowed e0 in (0, e_g))")
         r = sig.copy()
         r[:3] -= p
         r /= p
