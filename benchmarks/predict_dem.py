@@ -40,7 +40,7 @@ def _plot(data, series, models, f):
     names = [p for p in data if p != "ISO"]
     fig = Figure(figsize=(3.2 * len(names), 6))
     FigureCanvasAgg(fig)
-    col = dict(MCC="tab:red", S="tab:blue", DM="tab:green", DMX="tab:olive", DMXP="tab:cyan", NorSand="tab:purple",
+    col = dict(MCC="tab:red", S="tab:blue", DM="tab:green", DMX="tab:olive", DMXP="tab:cyan", DMXE="tab:pink", NorSand="tab:purple",
                CASM="tab:orange")
     for i, pn in enumerate(names):
         e = data[pn]
@@ -77,7 +77,7 @@ def chart(j: dict, f):
     FigureCanvasAgg(fig)
     axs = [fig.add_subplot(1, 2, i + 1) for i in range(2)]
     mk = dict(dense="o", loose="s")
-    colors = dict(MCC="tab:red", S="tab:blue", DM="tab:green", DMX="tab:olive", DMXP="tab:cyan", NorSand="tab:purple",
+    colors = dict(MCC="tab:red", S="tab:blue", DM="tab:green", DMX="tab:olive", DMXP="tab:cyan", DMXE="tab:pink", NorSand="tab:purple",
                   CASM="tab:orange")
     for m, t in j["models"].items():
         for dens in ("dense", "loose"):
@@ -140,7 +140,7 @@ def main(argv=None) -> int:
     ap.add_argument("--root", default=None, help="the dataset's --out directory")
     ap.add_argument("--n", type=int, default=None)
     ap.add_argument("--scenes", default=None)
-    ap.add_argument("--models", default="MCC,S,DM,DMX,DMXP,NorSand,CASM")
+    ap.add_argument("--models", default="MCC,S,DM,DMX,DMXP,DMXE,NorSand,CASM")
     ap.add_argument("--max-nfev", type=int, default=200)
     ap.add_argument("--n-steps", type=int, default=None,
                     help="driver increments per segment (default heldout.N_STEPS)")
@@ -152,7 +152,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-cache", action="store_true",
                     help="refit even where fits.json holds a fit of the same data")
     a = ap.parse_args(argv)
-    from grainlaw.calibration.datasets import load_virtual_lab
+    from grainlaw.calibration.datasets import load_virtual_lab, load_probes
     from grainlaw.calibration.datasets import virtual_lab as VL
     from grainlaw.calibration.heldout import virtual_lab_table, worst_heldout, TARGETS, N_STEPS
     log = lambda m: print(m, file=sys.stderr, flush=True)
@@ -160,6 +160,9 @@ def main(argv=None) -> int:
         root = Path(a.root or Path(a.out) / "virtual_lab_small")
         VL.generate(root, log=log, **VL.SMALL)
         n, scenes = VL.SMALL["n"], VL.SMALL["scenes"]
+        if "DMXE" in a.models.split(","):
+            VL.generate_probes(root, n=n, seeds=VL.SMALL["seeds"], scenes=scenes,
+                               levels=VL.SMALL_PROBE_LEVELS, log=log)
     else:
         root = Path(a.root) if a.root else VL.default_root()
         n, scenes = a.n or VL.N_PRODUCTION, tuple(VL.SCENES)
@@ -173,13 +176,15 @@ def main(argv=None) -> int:
         raise SystemExit(f"no dataset under {root}: run python -m "
                          f"grainlaw.calibration.datasets.virtual_lab --out {root}")
     models = tuple(a.models.split(","))
+    probes = ({sc: load_probes(sc, root=root) for sc in every} if "DMXE" in models
+              else None)
     t0 = time.process_time()
     o = Path(a.out)
     o.mkdir(parents=True, exist_ok=True)
     cache = None if a.no_cache else o / ("fits_small.json" if a.small else "fits.json")
     table, series = virtual_lab_table(data, models, max_nfev=a.max_nfev,
                                       n_steps=a.n_steps or N_STEPS,
-                                      log=log, cache=cache, csl_tcs=tcs)
+                                      log=log, cache=cache, csl_tcs=tcs, probes=probes)
     worst = {m: worst_heldout(t) for m, t in table.items() if t["parameters"]}
     best = min(worst, key=lambda m: worst[m]["score"]) if worst else None
     out = dict(models=table, best=best, worst=worst, targets=TARGETS,

@@ -311,7 +311,8 @@ def sibling_scene(scene: str, scenes) -> str:
     return sib[0]
 
 
-def calibrate_dmxp(cal: dict, fixed: dict, max_nfev: int = 200, n_steps: int = N_STEPS) -> FitResult:
+def calibrate_dmxp(cal: dict, fixed: dict, max_nfev: int = 200, n_steps: int = N_STEPS,
+                   free: dict = None, name: str = "DMXP") -> FitResult:
     """Fit the shared parameters ``DMXP_FREE`` of DMXP to η and ε_v of the TC and TE of
     several scenes at once (``cal``: scene → [Experiment], ``fixed``: scene → the
     constants of :func:`dm_constants` measured on that scene, which the simulator merges
@@ -326,17 +327,17 @@ def calibrate_dmxp(cal: dict, fixed: dict, max_nfev: int = 200, n_steps: int = N
     def simulate(par, exp):
         return base(dict(fixed[exp.provenance["scene"]], **par), exp)
     pars = lmfit.Parameters()
-    for k, (v, lo, hi) in DMXP_FREE.items():
+    for k, (v, lo, hi) in (free or DMXP_FREE).items():
         pars.add(k, value=v, min=lo, max=hi)
     return fit_curves(exps, simulate, pars, columns=("eta", "ev"), x="ea", ci="stderr",
-                      name="DMXP", max_nfev=max_nfev)
+                      name=name, max_nfev=max_nfev)
 
 
 def _dm_build(par):
     from grainlaw.constitutive.sand import DafaliasManzari
     keys = ("G0", "nu", "M", "c", "lam_c", "e_c0", "xi", "m", "h0", "c_h", "n_b", "A0", "n_d",
             "z_max", "c_z")
-    ext = {k: float(par[k]) for k in ("n_e", "c_nb", "n_p") if k in par}
+    ext = {k: float(par[k]) for k in ("n_e", "c_nb", "n_p", "e_g", "c_k") if k in par}
     return DafaliasManzari(**{k: float(par[k]) for k in keys}, **ext,
                            p_min=0.005 * par.get("p0", 1e5))
 
@@ -364,6 +365,46 @@ def elastic_exponent(iso: Experiment) -> dict:
                 rms=float(np.sqrt(np.mean(r.fun ** 2))))
 
 
+def stiffness_law(rows) -> dict:
+    """The elastic bulk modulus of the DEM's stiffness probes (rows of
+    ``datasets.load_probes``: p in Pa, e, eta, K in Pa) fitted, least squares in log K,
+    by K = K_a (p/p_a)^n_e (e_g − e)²/(1 + e) / (1 + c_k η²): Hardin's void-ratio function
+    with its constant e_g free (2.97 in Dafalias & Manzari 2004 eq. 16), and the softening
+    under a deviatoric stress (c_k ≥ 0) that the probes along a TC show at constant e
+    (docs/heldout.md). Returns K_a (Pa), n_e, e_g, c_k and rms (of log K). ValueError
+    when the rows cannot identify the four: fewer than 6, no probe at η > 0.3, or a void
+    ratio range under 0.02."""
+    from scipy.optimize import least_squares
+    from grainlaw.constitutive.csl import P_ATM
+    if len(rows) < 6:
+        raise ValueError(f"stiffness_law: needs >= 6 probes, got {len(rows)}")
+    p = np.array([r["p"] for r in rows], float)
+    e = np.array([r["e"] for r in rows], float)
+    eta = np.array([r["eta"] for r in rows], float)
+    K = np.array([r["K"] for r in rows], float)
+    if not np.all(K > 0):
+        raise ValueError("stiffness_law: every probe's K must be > 0 (a probe that unloads?)")
+    if not np.max(np.abs(eta)) > 0.3:
+        raise ValueError("stiffness_law: c_k needs probes under a deviatoric stress (|eta| > "
+                         f"0.3), the largest here is {np.max(np.abs(eta)):.3g}")
+    if not np.ptp(e) >= 0.02:
+        raise ValueError("stiffness_law: e_g needs probes over a void-ratio range >= 0.02, "
+                         f"got {np.ptp(e):.3g} (add a dilating TC or a second density)")
+    emax = float(e.max())
+
+    def res(x):
+        lKa, n, eg, ck = x
+        return (lKa + n * np.log(p / P_ATM) + 2 * np.log(eg - e) - np.log1p(e)
+                - np.log1p(ck * eta ** 2) - np.log(K))
+    x0 = [np.log(np.median(K)) + 1.0, 0.1, emax + 0.5, 0.2]
+    r = least_squares(res, x0, bounds=([-np.inf, 0.0, emax + 0.01, 0.0],
+                                       [np.inf, 0.95, 10.0, 10.0]),
+                      xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    lKa, n, eg, ck = r.x
+    return dict(K_a=float(np.exp(lKa)), n_e=float(n), e_g=float(eg), c_k=float(ck),
+                rms=float(np.sqrt(np.mean(r.fun ** 2))), n_probes=len(rows))
+
+
 def dm_simulator(n_steps: int = N_STEPS, refine: int = 0):
     """simulate(params, exp) of the Dafalias–Manzari model from the DEM's initial stress
     and void ratio."""
@@ -371,7 +412,7 @@ def dm_simulator(n_steps: int = N_STEPS, refine: int = 0):
 
 
 def dm_constants(iso: Experiment, tc: Experiment, te: Experiment = None, csl=None,
-                 measured_exponent: bool = False) -> dict:
+                 measured_exponent: bool = False, elastic: dict = None) -> dict:
     """The Dafalias–Manzari constants the DEM measures directly: M from TC's critical
     state, c = M_e/M_c from TE's (the Lode parameter: without a TE it cannot be identified
     and ValueError says so), the CSL (``csl``: a ``constitutive.csl.PowerCSL``, e.g. fitted
@@ -379,7 +420,9 @@ def dm_constants(iso: Experiment, tc: Experiment, te: Experiment = None, csl=Non
     modulus of ``small_strain_moduli`` through G = G0 p_a (2.97 − e)²/(1 + e) √(p/p_a)
     (Dafalias & Manzari 2004 eq. 16) and ν from the same K and G. ``measured_exponent``:
     the exponent n_e of that law is the DEM's (:func:`elastic_exponent` on ISO) instead of
-    the paper's 1/2."""
+    the paper's 1/2. ``elastic``: n_e, e_g and c_k of :func:`stiffness_law` (the DEM's
+    stiffness probes) instead, G0 through G = G0 p_a (e_g − e)²/(1 + e) (p/p_a)^n_e at the
+    start of the TC (η ≈ 0 there)."""
     from grainlaw.constitutive.csl import P_ATM
     if te is None:
         raise ValueError("Dafalias-Manzari: the Lode parameter c = M_e/M_c cannot be "
@@ -391,8 +434,13 @@ def dm_constants(iso: Experiment, tc: Experiment, te: Experiment = None, csl=Non
     Me = critical_state(te)["eta"]
     mod = small_strain_moduli(iso, tc)
     e0, p0 = mod["e0"], mod["p0"]
-    n_e = elastic_exponent(iso)["n_e"] if measured_exponent else 0.5
-    G0 = mod["G"] / (P_ATM * (2.97 - e0) ** 2 / (1 + e0) * (p0 / P_ATM) ** n_e)
+    if elastic is not None:
+        n_e, e_g, c_k = elastic["n_e"], elastic["e_g"], elastic["c_k"]
+        measured_exponent = True
+    else:
+        n_e = elastic_exponent(iso)["n_e"] if measured_exponent else 0.5
+        e_g, c_k = 2.97, 0.0
+    G0 = mod["G"] / (P_ATM * (e_g - e0) ** 2 / (1 + e0) * (p0 / P_ATM) ** n_e)
     out = dict(M=Mc, c=min(Me / Mc, 1.0), G0=G0, nu=min(max(mod["nu"], 0.0), 0.45),
                lam_c=csl.lam, e_c0=csl.Gamma, xi=csl.xi, p0=p0, **DM_FIXED)
     if measured_exponent:
@@ -400,6 +448,8 @@ def dm_constants(iso: Experiment, tc: Experiment, te: Experiment = None, csl=Non
         # fabric-dilatancy term: off (Toyoura's z_max = 4 makes a dense DEM sample
         # contract so much on unloading that the drained TCUR cannot unload, status 5)
         out.update(n_e=n_e, z_max=0.0)
+    if elastic is not None:
+        out.update(e_g=e_g, c_k=c_k)
     return out
 
 
@@ -419,7 +469,8 @@ def calibrate_dm(cal, fixed: dict, max_nfev: int = 200, n_steps: int = N_STEPS,
 
 #: the calibration set of each model (issue 25 item 3): the smallest that identifies it
 CALIBRATION_SETS = {"MCC": ("ISO", "TC"), "S": ("ISO", "TC"), "DM": ("ISO", "TC", "TE"),
-                    "DMX": ("ISO", "TC", "TE"), "DMXP": ("ISO", "TC", "TE")}
+                    "DMX": ("ISO", "TC", "TE"), "DMXP": ("ISO", "TC", "TE"),
+                    "DMXE": ("ISO", "TC", "TE")}
 #: what each calibration path identifies, for the report
 IDENTIFIES = {
     "MCC": "ISO loading: kappa, lambda (p-e_v); TC: M (critical state), nu, OCR (eta, e_v); "
@@ -435,6 +486,10 @@ IDENTIFIES = {
     "DMXP": "as DMX, and n_p (A_d ∝ (p/p_a)^-n_p): h0, n_b, A0, n_d, c_nb, n_p shared by "
             "the two pressures of one density, fitted to ISO + TC + TE of both (the "
             "other pressure's paths are calibration paths too)",
+    "DMXE": "as DMXP, with the DEM's elasticity from stiffness probes along the ISO and "
+            "TC of every scene (one law for the material, like the CSL: n_e, e_g, c_k of "
+            "stiffness_law, K ∝ p^n_e (e_g - e)²/(1 + e)/(1 + c_k eta²)) in place of ISO's "
+            "n_e and Hardin's e_g = 2.97",
 }
 #: S-surface shape measured by the S method on this scene (docs/calibration.md, seed 004
 #: scene, N = 1000, dense, 100 kPa: k = 1.68 [1.50, 1.95], n = 0.46 [0.40, 0.54])
@@ -464,21 +519,27 @@ def csl_from(tcs) -> "object":
 
 
 def fit_model(name: str, exps: dict, *, csl=None, max_nfev: int = 200, n_steps: int = N_STEPS,
-              known=None, sibling=None):
+              known=None, sibling=None, probes=None):
     """Calibrate model ``name`` (one of ``CALIBRATION_SETS``) on its calibration paths
     taken from ``exps`` (path name → Experiment of one scene). Returns (params, info) with
     the simulate seam in info["simulate"]. ``known``: {"params": ...} of an earlier fit
     of the same data (a cache): only the seam is rebuilt. ``sibling``: (scene name, its
-    experiments) of the same density at the other pressure, for DMXP (ValueError without)."""
+    experiments) of the same density at the other pressure, for DMXP and DMXE (ValueError
+    without). ``probes``: for DMXE, the stiffness-probe rows (``datasets.load_probes``) of
+    the ISO and TC paths, from which :func:`stiffness_law` takes the elasticity."""
     from .relations import phi_from_M, M_from_phi
     need = CALIBRATION_SETS[name]
     miss = [p for p in need if p not in exps]
     if miss:
         raise ValueError(f"{name}: calibration set {need} incomplete, missing {miss}"
                          + (" (the Lode parameter c needs the TE test)" if "TE" in miss else ""))
-    if name == "DMXP" and sibling is None:
-        raise ValueError("DMXP: give the other pressure of the same density (sibling=): "
+    if name in ("DMXP", "DMXE") and sibling is None:
+        raise ValueError(f"{name}: give the other pressure of the same density (sibling=): "
                          "n_p, the pressure dependence of the dilatancy, needs two")
+    if name == "DMXE" and not probes:
+        raise ValueError("DMXE: give the stiffness probes (probes=, rows of "
+                         "datasets.load_probes) of ISO and TC: its elasticity is measured "
+                         "by them")
     iso, tc = first_segment(exps["ISO"]), exps["TC"]
     if name in ("MCC", "S"):
         M = critical_state(tc)["eta"]
@@ -489,24 +550,33 @@ def fit_model(name: str, exps: dict, *, csl=None, max_nfev: int = 200, n_steps: 
         sim = _sim(name, n_steps=n_steps, dim=3, refine=2)
         n_params = 5 + (2 if name == "S" else 0)
         builder = lambda p, _n=name: build_model(_n, p)
-    elif name == "DMXP":
+    elif name in ("DMXP", "DMXE"):
         sname, sexps = sibling
         miss = [p for p in need if p not in sexps]
         if miss:
-            raise ValueError(f"DMXP: the sibling scene {sname!r} lacks {miss}")
-        here = dm_constants(iso, tc, exps.get("TE"), csl, measured_exponent=True)
+            raise ValueError(f"{name}: the sibling scene {sname!r} lacks {miss}")
+        law = stiffness_law(probes) if name == "DMXE" else None
+        here = dm_constants(iso, tc, exps.get("TE"), csl, measured_exponent=True, elastic=law)
         there = dm_constants(first_segment(sexps["ISO"]), sexps["TC"], sexps["TE"], csl,
-                             measured_exponent=True)
+                             measured_exponent=True, elastic=law)
         fixed = here
+        free = DMXP_FREE
+        if law is not None:
+            # b0 = G0 h0 ...: G0 carries Hardin's function, so h0 starts where the same
+            # hardening was with e_g = 2.97
+            e0 = float(tc.column("e")[0])
+            v, lo, hi = DMXP_FREE["h0"]
+            free = dict(DMXP_FREE, h0=(v * ((law["e_g"] - e0) / (2.97 - e0)) ** 2, lo, hi))
         fr = None if known else calibrate_dmxp(
             {"here": [tc, exps["TE"]], "there": [sexps["TC"], sexps["TE"]]},
-            {"here": here, "there": there}, max_nfev=max_nfev, n_steps=n_steps)
+            {"here": here, "there": there}, max_nfev=max_nfev, n_steps=n_steps, free=free,
+            name=name)
         # one joint fit per density: the cache entry of the sibling's (same key) holds the
         # shared parameters; the constants are this scene's own
         src = known["params"] if known else fr.params
         par = dict(here, **{k: float(src[k]) for k in DMXP_FREE})
         sim = dm_simulator(n_steps, refine=2)
-        n_params = 18
+        n_params = 18 + (2 if law is not None else 0)
         builder = _dm_build
     elif name in ("DM", "DMX"):
         x = name == "DMX"
@@ -560,10 +630,13 @@ def unidentified(fr: FitResult, rel: float = 1.0) -> dict:
     return out
 
 
-def _fit_key(m, exps, csl, max_nfev, n_steps, sibling=None):
+def _fit_key(m, exps, csl, max_nfev, n_steps, sibling=None, probes=None):
     import hashlib
     scheme = "|richardson" if m in STATE_MODELS else ""     # a fit of another integration
     h = hashlib.sha1(f"{m}|{max_nfev}|{n_steps}|{csl}{scheme}".encode())
+    if probes:
+        h.update(repr(sorted((r["path"], r["seed"], r["level"], round(r["K"], 3))
+                             for r in probes)).encode())
     parts = []
     for e in (exps,) + ((sibling,) if sibling is not None else ()):
         g = hashlib.sha1()
@@ -577,12 +650,16 @@ def _fit_key(m, exps, csl, max_nfev, n_steps, sibling=None):
 
 
 def virtual_lab_table(data: dict, models=("MCC", "S", "DM"), *, max_nfev: int = 200,
-                      n_steps: int = N_STEPS, log=None, cache=None, csl_tcs=None):
+                      n_steps: int = N_STEPS, log=None, cache=None, csl_tcs=None,
+                      probes=None):
     """The held-out table of issue 25 item 4 over the scenes of ``data`` (scene →
     {path: seed-averaged Experiment}). Each model is calibrated per scene on its
     calibration set and predicts every other path of the scene; the calibration paths are
     scored too (``calibration: true``). The CSL of the state models comes from the TC
-    critical states of ``csl_tcs`` (default: every scene's TC in ``data``). Returns (table, series): table[model] =
+    critical states of ``csl_tcs`` (default: every scene's TC in ``data``). ``probes``:
+    scene → stiffness-probe rows (``datasets.load_probes``), for DMXE (one elasticity
+    law from the ISO and TC probes of every scene given, as the CSL from every TC).
+    Returns (table, series): table[model] =
     {n_params, parameters: {scene: {...}}, calibrated_on, paths: {"scene/PATH": errors}},
     series[(model, scene, path)] = the model's series."""
     log = log or (lambda m: None)
@@ -607,12 +684,21 @@ def virtual_lab_table(data: dict, models=("MCC", "S", "DM"), *, max_nfev: int = 
             key = _fit_key(m, exps, csl, max_nfev, n_steps)
             sib = None
             try:
-                if m == "DMXP":
+                prb = None
+                if m in ("DMXP", "DMXE"):
                     sn = sibling_scene(sc, data)
                     sib = (sn, data[sn])
-                    key = _fit_key(m, exps, csl, max_nfev, n_steps, data[sn])
+                    if m == "DMXE":
+                        if not probes or sc not in probes or sn not in probes:
+                            raise ValueError(f"DMXE: no stiffness probes of {sc} and {sn} "
+                                             "(probes=)")
+                        # one elasticity for the material, like the CSL: the probes of
+                        # every scene's calibration paths, in scene order
+                        prb = [r for s_ in sorted(probes) for r in probes[s_]
+                               if r["path"] in ("ISO", "TC")]
+                    key = _fit_key(m, exps, csl, max_nfev, n_steps, data[sn], prb)
                 par, info = fit_model(m, exps, csl=csl, max_nfev=max_nfev, n_steps=n_steps,
-                                      known=store.get(key), sibling=sib)
+                                      known=store.get(key), sibling=sib, probes=prb)
             except ValueError as exc:
                 t["fit"][sc] = dict(error=str(exc) + (f"; {csl_err}" if csl_err else ""))
                 log(f"{m} {sc}: not calibrated: {exc}")

@@ -444,7 +444,8 @@ def _sand_defaults():
     d = DafaliasManzari()
     return {k: float(getattr(d, k)) for k in ("G0", "nu", "M", "c", "lam_c", "e_c0", "xi",
                                                "m", "h0", "c_h", "n_b", "A0", "n_d",
-                                               "z_max", "c_z", "p_a", "n_e", "c_nb", "n_p")}
+                                               "z_max", "c_z", "p_a", "n_e", "c_nb", "n_p",
+                                               "e_g", "c_k")}
 
 
 def opensees_card(params: dict, e_init: float, units: str = "kPa", tag: int = 1,
@@ -462,7 +463,7 @@ def opensees_card(params: dict, e_init: float, units: str = "kPa", tag: int = 1,
     f = {"kPa": 1e3, "Pa": 1.0}.get(units)
     if f is None:
         raise ValueError(f"units must be 'kPa' or 'Pa', got {units!r}")
-    for k, paper in (("n_e", 0.5), ("c_nb", 1.0), ("n_p", 0.0)):
+    for k, paper in (("n_e", 0.5), ("c_nb", 1.0), ("n_p", 0.0), ("e_g", 2.97), ("c_k", 0.0)):
         if float(params.get(k, paper)) != paper:
             raise ValueError(f"{k} = {params[k]!r}: OpenSees' ManzariDafalias has the paper's "
                              f"{k} = {paper:g} only (no card reproduces this fit); fix "
@@ -507,14 +508,15 @@ register(ModelSpec(
     dict(G0=(10.0, 2000.0), nu=(0.0, 0.49), M=(0.5, 2.0), c=(0.5, 1.0), lam_c=(1e-4, 0.3),
          e_c0=(0.3, 2.0), xi=(0.1, 1.0), m=(1e-3, 0.1), h0=(0.1, 50.0), c_h=(0.0, 1.0),
          n_b=(0.0, 5.0), A0=(0.01, 5.0), n_d=(0.0, 15.0), z_max=(0.0, 50.0),
-         c_z=(0.0, 5000.0), n_e=(0.0, 0.95), c_nb=(0.2, 2.0), n_p=(-0.5, 1.0)),
+         c_z=(0.0, 5000.0), n_e=(0.0, 0.95), c_nb=(0.2, 2.0), n_p=(-0.5, 1.0),
+         e_g=(1.0, 5.0), c_k=(0.0, 2.0)),
     dict(G0=(0, None, True, True), nu=(0, 0.5, False, True), M=(0, None, True, True),
          c=(0, 1, True, False), lam_c=(0, None, True, True), e_c0=(0, None, True, True),
          xi=(0, 1, True, False), m=(0, None, True, True), h0=(0, None, True, True),
          c_h=(0, None, False, True), n_b=(0, None, False, True), A0=(0, None, False, True),
          n_d=(0, None, False, True), z_max=(0, None, False, True),
          c_z=(0, None, False, True), n_e=(0, 1, False, True), c_nb=(0, 2, True, False),
-         n_p=(-1, 1, False, False)),
+         n_p=(-1, 1, False, False), e_g=(0, 10, True, False), c_k=(0, 10, False, False)),
     stress=("p_a",), csl="power",
     csl_names=dict(Gamma="e_c0", lam="lam_c", xi="xi", M="M", p_ref="p_a"),
     initial=_sand_initial, exporters={"opensees": _sand_opensees}))

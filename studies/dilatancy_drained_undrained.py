@@ -26,49 +26,77 @@ from grainlaw.calibration import heldout as H
 from grainlaw.calibration.datasets import load_virtual_lab
 
 
-def plastic_dilatancy(exp, K0, n_e, p0, G):
+def _cumtrapz(y, x):
+    out = np.zeros_like(x)
+    out[1:] = np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(x))
+    return out
+
+
+def plastic_dilatancy(exp, moduli):
     """(η, p, ψ-ready e, D) along a shear path, rows past 1 % axial strain (where the
     elastic part is small against the plastic) and before 20 % (the seed means' noise
-    dominates the slopes near the critical state)."""
+    dominates the slopes near the critical state). ``moduli(p, e, η)`` → (K, G) in Pa:
+    ε_v^e = ∫ dp/K, ε_q^e = ∫ dq/(3G) along the path."""
     p, q = exp.column("p"), exp.column("q")
     ev, eq = exp.column("ev"), exp.column("eq")
-    # ∫_{p0}^{p} dp / (K0 (p/p0)^n_e)
-    evel = p0 / K0 * ((p / p0) ** (1 - n_e) - 1) / (1 - n_e)
-    evp = ev - evel
-    eqp = eq - (q - q[0]) / (3 * G)
+    K, G = moduli(p, exp.column("e"), exp.column("eta"))
+    evp = ev - _cumtrapz(1.0 / K, p)
+    eqp = eq - _cumtrapz(1.0 / (3.0 * G), q)
     ea = np.abs(exp.axial_strain)
     D = np.gradient(evp, eqp)
     keep = (ea > 0.01) & (ea < 0.20) & np.isfinite(D)
     return exp.column("eta")[keep], p[keep], exp.column("e")[keep], D[keep]
 
 
-def compare(scene: str, csl) -> dict:
-    d = load_virtual_lab(scene)
+def elasticity(scene, d, mode, law=None):
+    """(K, G)(p, e, η) of the scene: ``iso`` K = K0 (p/p0)^n_e of the ISO loading branch
+    and the small-strain G (constant); ``probes`` the stiffness law of the probes
+    (``heldout.stiffness_law``), G scaled with K from the small-strain G at the TC's
+    start."""
+    from grainlaw.constitutive.csl import P_ATM
     iso = H.first_segment(d["ISO"])
     el = H.elastic_exponent(iso)
-    mod = H.small_strain_moduli(iso, d["TC"])
+    G0 = H.small_strain_moduli(iso, d["TC"])["G"]
+    if mode == "iso":
+        return lambda p, e, eta: (el["K0"] * (p / el["p0"]) ** el["n_e"], np.full_like(p, G0))
+
+    def K(p, e, eta):
+        return (law["K_a"] * (p / P_ATM) ** law["n_e"] * (law["e_g"] - e) ** 2 / (1 + e)
+                / (1 + law["c_k"] * eta ** 2))
+    tc = d["TC"]
+    ref = K(tc.column("p")[:1], tc.column("e")[:1], tc.column("eta")[:1])[0]
+    return lambda p, e, eta: (K(p, e, eta), G0 * K(p, e, eta) / ref)
+
+
+PAIRS = (("CVC", "TC"), ("CVE", "TE"))
+
+
+def compare(scene: str, csl, mode="iso", law=None) -> dict:
+    d = load_virtual_lab(scene)
+    mod = elasticity(scene, d, mode, law)
     M = H.critical_state(d["TC"])["eta"]
     out = {}
-    tc = plastic_dilatancy(d["TC"], el["K0"], el["n_e"], el["p0"], mod["G"])
-    psi_tc = tc[2] - csl.e_c(tc[1])
-    for pn in ("CVC",):
-        if pn not in d:
+    for pn, dn in PAIRS:
+        if pn not in d or dn not in d:
             continue
-        cv = plastic_dilatancy(d[pn], el["K0"], el["n_e"], el["p0"], mod["G"])
+        dr = plastic_dilatancy(d[dn], mod)
+        psi_dr = dr[2] - csl.e_c(dr[1])
+        cv = plastic_dilatancy(d[pn], mod)
         psi_cv = cv[2] - csl.e_c(cv[1])
         pairs = []
         for i in range(len(cv[0])):
             # the nearest drained state within Δη = 0.03, Δψ = 0.01 (about the seed
             # scatter of each: the seed means' band)
-            dist = np.hypot((tc[0] - cv[0][i]) / 0.03, (psi_tc - psi_cv[i]) / 0.01)
+            dist = np.hypot((dr[0] - cv[0][i]) / 0.03, (psi_dr - psi_cv[i]) / 0.01)
             j = int(np.argmin(dist))
             if dist[j] < 1.0:
                 pairs.append((float(cv[0][i]), float(psi_cv[i]), float(cv[3][i]),
-                              float(tc[0][j]), float(psi_tc[j]), float(tc[3][j]),
-                              float(cv[1][i] / tc[1][j])))
-        out[pn] = dict(pairs=pairs, undrained=[a.tolist() for a in (cv[0], psi_cv, cv[3])])
-    out["TC"] = [a.tolist() for a in (tc[0], psi_tc, tc[3])]
-    out["M"], out["n_e"] = M, el["n_e"]
+                              float(dr[0][j]), float(psi_dr[j]), float(dr[3][j]),
+                              float(cv[1][i] / dr[1][j])))
+        out[pn] = dict(pairs=pairs, undrained=[a.tolist() for a in (cv[0], psi_cv, cv[3])],
+                       drained=[a.tolist() for a in (dr[0], psi_dr, dr[3])])
+    out["TC"] = out["CVC"]["drained"] if "CVC" in out else None
+    out["M"] = M
     return out
 
 
@@ -76,23 +104,33 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--chart", default=None)
+    ap.add_argument("--elasticity", choices=("iso", "probes"), default="iso",
+                    help="the elastic strains: iso (K(p) of the ISO loading branch, the "
+                    "small-strain G) or probes (heldout.stiffness_law on every scene's ISO "
+                    "and TC stiffness probes)")
     a = ap.parse_args(argv)
     scenes = ("dense100", "dense400", "loose100", "loose400")
     data = {s: load_virtual_lab(s) for s in scenes}
     csl = H.csl_from([data[s]["TC"] for s in scenes])
-    res = {s: compare(s, csl) for s in scenes}
+    law = None
+    if a.elasticity == "probes":
+        from grainlaw.calibration.datasets import load_probes
+        law = H.stiffness_law([r for s in scenes for r in load_probes(s, ("ISO", "TC"))])
+    res = {s: compare(s, csl, a.elasticity, law) for s in scenes}
     summary = {}
     for s, r in res.items():
-        pr = r.get("CVC", {}).get("pairs", [])
-        if pr:
-            ratio = np.array([u[2] / t[5] for u, t in zip(pr, pr) if abs(t[5]) > 0.05])
-            summary[s] = dict(n_pairs=len(pr), median_D_ratio=float(np.median(ratio))
-                              if len(ratio) else None,
-                              D_undrained=float(np.median([u[2] for u in pr])),
-                              D_drained=float(np.median([u[5] for u in pr])),
-                              median_p_ratio=float(np.median([u[6] for u in pr])))
-        else:
-            summary[s] = dict(n_pairs=0)
+        summary[s] = {}
+        for pn, dn in PAIRS:
+            pr = r.get(pn, {}).get("pairs", [])
+            if not pr:
+                summary[s][pn] = dict(n_pairs=0)
+                continue
+            ratio = np.array([u[2] / u[5] for u in pr if abs(u[5]) > 0.05])
+            summary[s][pn] = dict(
+                n_pairs=len(pr), median_D_ratio=float(np.median(ratio)) if len(ratio) else None,
+                D_undrained=float(np.median([u[2] for u in pr])),
+                D_drained=float(np.median([u[5] for u in pr])),
+                median_p_ratio=float(np.median([u[6] for u in pr])))
     if a.chart:
         from matplotlib.figure import Figure
         from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -117,7 +155,8 @@ def main(argv=None):
         fig.subplots_adjust(left=0.05, right=0.9, wspace=0.3, bottom=0.15)
         fig.colorbar(sc, cax=fig.add_axes([0.92, 0.15, 0.01, 0.7]), label=r"$\psi$")
         fig.savefig(a.chart, dpi=90)
-    line = dict(study="dilatancy_drained_undrained", scenes=summary)
+    line = dict(study="dilatancy_drained_undrained", elasticity=a.elasticity,
+                law=law, scenes=summary)
     print(json.dumps(line) if a.json else json.dumps(line, indent=1))
 
 

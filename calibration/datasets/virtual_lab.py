@@ -3,6 +3,7 @@
     NUMBA_NUM_THREADS=1 python -m grainlaw.calibration.datasets.virtual_lab \\
         --out benchmarks/out/virtual_lab [--small] [--n 1000] [--seeds 1,2,3] \\
         [--paths ISO,TC,...] [--scenes dense100,...] [--convergence]
+    NUMBA_NUM_THREADS=1 python -m grainlaw.calibration.datasets.virtual_lab --probes ...
 
 Scene: 3D "peri-triax" spheres (``dem.lab.PERI_TRIAX``: radii 0.7–1.3 mm, kn = 1e5 N/m,
 ks = 0.75e5 N/m, μ = 0.5) in a periodic cell, sheared at inertia number I = 1e-3.
@@ -48,7 +49,8 @@ import numpy as np
 from grainlaw.constitutive import paths as P
 from grainlaw.calibration.demo import _default as _jsonable
 
-__all__ = ["SCENES", "PATHS", "lab_path", "average", "generate", "main", "SMALL",
+__all__ = ["SCENES", "PATHS", "prepare_sample", "probe_path", "stiffness_probes",
+           "generate_probes", "PROBE_LEVELS", "lab_path", "average", "generate", "main", "SMALL",
            "DEFAULT_OUT", "PACKAGED", "default_root", "STRAIN", "N_PRODUCTION", "SEEDS"]
 
 #: scene name -> (μ_prep, p0 in Pa)
@@ -193,12 +195,116 @@ def read_exp(f: Path):
     return Experiment(meta["name"], ser, path_from_meta(meta["path"]), meta["provenance"], 3)
 
 
+def prepare_sample(scene: str, seed: int, n: int = N_PRODUCTION):
+    """The sample of ``scene`` (``SCENES``) for ``seed``: the same one :func:`generate`
+    saves (preparation is deterministic for a seed)."""
+    from grainlaw.dem.lab import prepare
+    if scene not in SCENES:
+        raise ValueError(f"scene {scene!r} unknown; allowed: {', '.join(SCENES)}")
+    mu_prep, p0 = SCENES[scene]
+    return prepare(n=n, dim=3, p0=p0, mu_prep=mu_prep, mu=0.5, seed=seed,
+                   prep_safety=PREP_SAFETY if mu_prep == 0 else None)
+
+
+#: stiffness probes: where along each path (ISO: p/p0; shear paths: |ε_a|) the probe starts
+_SHEAR_LEVELS = (0.0025, 0.01, 0.025, 0.05, 0.1, 0.15, 0.2)
+PROBE_LEVELS = {"ISO": (1.5, 2.0, 4.0), "TC": _SHEAR_LEVELS, "CVC": _SHEAR_LEVELS,
+                "TE": _SHEAR_LEVELS, "CVE": _SHEAR_LEVELS}
+#: the levels of ``--small`` (within its 2 % of strain)
+SMALL_PROBE_LEVELS = {k: v[:2] for k, v in PROBE_LEVELS.items()}
+#: the probe: isotropic compression by this strain per axis (loading: no contact slides)
+PROBE_STRAIN = 1e-4
+
+
+def probe_path(name: str, p0: float, level: float) -> P.Path:
+    """``name`` (ISO, TC, CVC, TE or CVE) from p0 up to ``level`` (ISO: p = level · p0,
+    stress controlled; the shear paths: |ε_a| = level), then an isotropic compression probe of
+    ``PROBE_STRAIN`` per axis, strain controlled, no shear strain."""
+    if name not in PROBE_LEVELS:
+        raise ValueError(f"probe path {name!r} unknown; allowed: {', '.join(PROBE_LEVELS)}")
+    main = P.isotropic(level * p0) if name == "ISO" else lab_path(name, p0, level)
+    r = 1e-3
+    probe = P.Segment(3, strain_rate={"11": r, "22": r, "33": r, "12": 0.0, "13": 0.0,
+                                      "23": 0.0},
+                      end=P.EndCondition("e33", PROBE_STRAIN, relative=True), name="probe")
+    return P.Path(tuple(main.segments) + (probe,))
+
+
+def stiffness_probes(sample, p0: float, names=tuple(PROBE_LEVELS), levels=None) -> list:
+    """Bulk stiffness of the DEM along ISO, TC, CVC, TE and CVE: for each level of
+    ``PROBE_LEVELS`` (or ``levels``: name → levels) the path to there, then a small
+    isotropic compression (:func:`probe_path`); K = Δp/Δε_v over the probe (Pa), with the
+    state it started from (p in Pa, q, η, e). A loading probe, because unloading lets the
+    contacts at the Coulomb limit slide (their normal force falls, the tangential one does
+    not): an unloading probe's Δq/Δε_v is as large as its Δp/Δε_v, a loading probe's
+    ≤ 0.2 of it."""
+    from grainlaw.dem.lab import run
+    from grainlaw.calibration.experiment import Experiment
+    rows = []
+    for name in names:
+        for lv in (levels or PROBE_LEVELS)[name]:
+            pth = probe_path(name, p0, lv)
+            res = run(sample, pth, record_every=20)
+            e = Experiment.from_result(res, name=name, path=pth)
+            seg = np.asarray(e.column("segment")).astype(int)
+            last = np.where(seg == len(pth) - 2)[0]
+            if not len(last) or seg[-1] != len(pth) - 1:
+                raise RuntimeError(f"stiffness probe {name} at {lv}: the run stopped before "
+                                   "the probe (segments reached "
+                                   f"{int(seg.max()) + 1 if len(seg) else 0} of {len(pth)})")
+            i0, i1 = int(last[-1]), len(seg) - 1
+            p, q, ev = e.column("p"), e.column("q"), e.column("ev")
+            dev = float(ev[i1] - ev[i0])
+            rows.append(dict(path=name, level=float(lv), p=float(p[i0]), q=float(q[i0]),
+                             eta=float(e.column("eta")[i0]), e=float(e.column("e")[i0]),
+                             K=float((p[i1] - p[i0]) / dev),
+                             dq_dp=float((q[i1] - q[i0]) / (p[i1] - p[i0])), dev=dev))
+    return rows
+
+
+def generate_probes(out=DEFAULT_OUT, *, n: int = N_PRODUCTION, seeds=SEEDS,
+                    scenes=tuple(SCENES), names=tuple(PROBE_LEVELS), levels=None,
+                    log=print) -> dict:
+    """:func:`stiffness_probes` for every scene and seed, written to ``out/probes.json``
+    ({"provenance": ..., "rows": {scene: [row + seed]}}) after each (scene, seed); the
+    paths a (scene, seed) already has there are skipped."""
+    from grainlaw.dem.lab import Sample
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    f = out / "probes.json"
+    doc = json.loads(f.read_text()) if f.exists() else {}
+    if "provenance" in doc:  # an earlier invocation's, kept: the probes are made in parts
+        doc.setdefault("provenance_history", []).append(doc["provenance"])
+    doc["provenance"] = dict(git_revision=_git("rev-parse", "HEAD"),
+                             git_dirty=bool(_git("status", "--porcelain")), n=n,
+                             seeds=list(seeds), probe_strain=PROBE_STRAIN,
+                             levels={k: list((levels or PROBE_LEVELS)[k]) for k in names})
+    rows = doc.setdefault("rows", {})
+    for sc in scenes:
+        for seed in seeds:
+            have = {r["path"] for r in rows.get(sc, []) if r["seed"] == seed}
+            todo = tuple(nm for nm in names if nm not in have)
+            if not todo:
+                continue
+            sf = out / "raw" / sc / f"n{n}_s{seed}" / "sample.npz"
+            s = Sample.load(sf) if sf.exists() else prepare_sample(sc, seed, n)
+            t = time.process_time()
+            new = stiffness_probes(s, SCENES[sc][1], todo, levels)
+            rows.setdefault(sc, []).extend(dict(r, seed=seed) for r in new)
+            tmp = f.with_suffix(".tmp")
+            tmp.write_text(json.dumps(doc, indent=1))
+            tmp.replace(f)
+            log(f"probes {sc} seed {seed}: {len(new)} probes, cpu "
+                f"{time.process_time() - t:.1f} s")
+    return doc
+
+
 def generate(out=DEFAULT_OUT, *, n: int = N_PRODUCTION, seeds=SEEDS, strain: float = STRAIN,
              paths=PATHS, scenes=tuple(SCENES), log=print, command=None) -> dict:
     """Run (or read back) every (path, scene, seed) run, write the seed means and the
     manifest as it goes; returns the manifest. Order: path outermost (``PATHS`` is the
     priority order), then scene, then seed."""
-    from grainlaw.dem.lab import prepare, run, Sample
+    from grainlaw.dem.lab import run, Sample
     from grainlaw.calibration.experiment import Experiment
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -238,8 +344,7 @@ def generate(out=DEFAULT_OUT, *, n: int = N_PRODUCTION, seeds=SEEDS, strain: flo
             s = Sample.load(f)
         else:
             t = time.process_time()
-            s = prepare(n=n, dim=3, p0=p0, mu_prep=mu_prep, mu=0.5, seed=seed,
-                        prep_safety=PREP_SAFETY if mu_prep == 0 else None)
+            s = prepare_sample(sc, seed, n)
             s.save(f)
             man["samples"][f"{sc}/n{n}_s{seed}"] = dict(e0=s.e0, Z0=s.meta.get("Z0"),
                                                        cpu_s=time.process_time() - t)
@@ -291,6 +396,8 @@ def main(argv=None) -> int:
     ap.add_argument("--strain", type=float, default=None)
     ap.add_argument("--paths", default=None)
     ap.add_argument("--scenes", default=None)
+    ap.add_argument("--probes", action="store_true",
+                    help="run the stiffness probes (probes.json) instead of the paths")
     a = ap.parse_args(argv)
     base = dict(SMALL) if a.small else dict(n=N_PRODUCTION, seeds=SEEDS, strain=STRAIN,
                                             paths=PATHS, scenes=tuple(SCENES))
@@ -311,6 +418,12 @@ def main(argv=None) -> int:
         if s not in SCENES:
             raise SystemExit(f"--scenes: {s!r} unknown; allowed: {', '.join(SCENES)}")
     log = lambda m: print(m, file=sys.stderr, flush=True)
+    if a.probes:
+        lv = SMALL_PROBE_LEVELS if a.small else None
+        doc = generate_probes(a.out, n=base["n"], seeds=base["seeds"], scenes=base["scenes"],
+                              levels=lv, log=log)
+        print(json.dumps(dict(out=a.out, probes={k: len(v) for k, v in doc["rows"].items()})))
+        return 0
     man = generate(a.out, log=log, command="python -m grainlaw.calibration.datasets.virtual_lab "
                    + " ".join(argv if argv is not None else sys.argv[1:]), **base)
     print(json.dumps(dict(out=a.out, runs=len(man["runs"]),

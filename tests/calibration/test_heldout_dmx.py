@@ -116,3 +116,57 @@ def test_unidentified_names_parameters_at_bounds_or_without_errors():
     assert "a" not in u
     assert u.get("c") == "at bound"
     assert "b" in u              # flagged, whichever way it fails
+
+
+def _probes(K_a, n_e, e_g, c_k, seed=0, n=24):
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(1e5, 1.6e6, n)
+    e = rng.uniform(0.50, 0.68, n)
+    eta = np.where(np.arange(n) < 4, 0.0, rng.uniform(0.2, 1.25, n))
+    K = K_a * (p / P_ATM) ** n_e * (e_g - e) ** 2 / (1 + e) / (1 + c_k * eta ** 2)
+    return [dict(path="TC", p=a, e=b, eta=c, K=d, seed=1, level=0.0)
+            for a, b, c, d in zip(p, e, eta, K)]
+
+
+@pytest.mark.parametrize("law", [(5e7, 0.0, 1.25, 0.25), (3e7, 0.2, 2.97, 0.0),
+                                 (8e7, 0.06, 1.6, 1.0)])
+def test_stiffness_law_recovers_the_closed_form(law):
+    r = H.stiffness_law(_probes(*law))
+    for k, v in zip(("K_a", "n_e", "e_g", "c_k"), law):
+        assert r[k] == pytest.approx(v, rel=1e-5, abs=1e-6), k
+    assert r["rms"] < 1e-8
+
+
+def test_stiffness_law_names_what_it_cannot_identify():
+    rows = _probes(5e7, 0.0, 1.25, 0.25)
+    with pytest.raises(ValueError, match=">= 6 probes"):
+        H.stiffness_law(rows[:5])
+    with pytest.raises(ValueError, match="deviatoric stress"):
+        H.stiffness_law([dict(r, eta=0.0) for r in rows])
+    with pytest.raises(ValueError, match="void-ratio range"):
+        H.stiffness_law([dict(r, e=0.55) for r in rows])
+    with pytest.raises(ValueError, match="K must be > 0"):
+        H.stiffness_law([dict(r, K=-1.0) for r in rows])
+
+
+def test_dm_constants_with_the_probes_elasticity():
+    """G0 through the law's own void-ratio function: the model's G at the TC's start is
+    the DEM's small-strain G whichever e_g; e_g and c_k are handed on."""
+    iso = _iso(2e7, 0.1)
+    n = 80
+    ea = np.linspace(0, 0.25, n)
+    tc = Experiment("TC", dict(ea=ea, p=np.full(n, 1e5), e=np.full(n, 0.55),
+                               eta=np.full(n, 0.8), q=np.linspace(0, 8e4, n),
+                               eq=ea * 2 / 3, ev=np.zeros(n), segment=np.zeros(n)))
+    line = PowerCSL(0.70, 0.02, 0.7)
+    law = dict(n_e=0.05, e_g=1.3, c_k=0.3)
+    try:
+        a = H.dm_constants(iso, tc, tc, line, measured_exponent=True)
+        b = H.dm_constants(iso, tc, tc, line, elastic=law)
+    except ValueError as exc:  # the synthetic TC lacks what small_strain_moduli reads
+        pytest.skip(str(exc))
+    Ga = a["G0"] * P_ATM * (2.97 - 0.55) ** 2 / 1.55 * (1e5 / P_ATM) ** a["n_e"]
+    Gb = b["G0"] * P_ATM * (1.3 - 0.55) ** 2 / 1.55 * (1e5 / P_ATM) ** 0.05
+    assert Gb == pytest.approx(Ga, rel=1e-12)
+    assert (b["e_g"], b["c_k"], b["n_e"]) == (1.3, 0.3, 0.05)
+    assert "e_g" not in a and "c_k" not in a

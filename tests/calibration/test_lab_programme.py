@@ -158,8 +158,9 @@ def test_sand_extensions_are_parameters_and_block_the_opensees_card():
     card = lab.opensees_card(dict(spec.defaults), 0.8)
     assert card.splitlines()[-1].startswith("nDMaterial ManzariDafalias")
     assert spec.defaults["n_p"] == 0.0
-    for k, v in (("n_e", 0.1), ("c_nb", 0.7), ("n_p", 0.2)):
+    assert (spec.defaults["e_g"], spec.defaults["c_k"]) == (2.97, 0.0)
+    for k, v in (("n_e", 0.1), ("c_nb", 0.7), ("n_p", 0.2), ("e_g", 1.4), ("c_k", 0.2)):
         with pytest.raises(ValueError, match=f"{k} = {v}.*--to json"):
             lab.opensees_card(dict(spec.defaults, **{k: v}), 0.8)
-    m = spec.build(dict(spec.defaults, n_e=0.1, c_nb=0.7))
-    assert (m.n_e, m.c_nb) == (0.1, 0.7)
+    m = spec.build(dict(spec.defaults, n_e=0.1, c_nb=0.7, e_g=1.4, c_k=0.2))
+    assert (m.n_e, m.c_nb, m.e_g, m.c_k) == (0.1, 0.7, 1.4, 0.2)

@@ -63,7 +63,7 @@ def test_predict_dem_small_every_key(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     j = json.loads(r.stdout.strip().splitlines()[-1])
     assert set(j) >= {"models", "best", "worst", "targets"}
-    assert set(j["models"]) == {"MCC", "S", "DM", "DMX", "DMXP", "NorSand", "CASM"}
+    assert set(j["models"]) == {"MCC", "S", "DM", "DMX", "DMXP", "DMXE", "NorSand", "CASM"}
     assert j["best"] in j["models"]
     for name, m in j["models"].items():
         assert isinstance(m["n_params"], int) and m["n_params"] >= 4, name
@@ -89,3 +89,10 @@ def test_predict_dem_small_every_key(tmp_path):
     dp = j["models"]["DMXP"]["parameters"]
     assert all(dp["dense100"][k] == dp["dense400"][k] for k in ("h0", "n_b", "A0", "n_d", "c_nb", "n_p"))
     assert dp["dense100"]["n_e"] != dp["dense400"]["n_e"]
+    # DMXE: the elasticity of the stiffness probes (one law per density: the same n_e,
+    # e_g, c_k in both scenes, e_g above every void ratio, c_k >= 0), two more parameters
+    de = j["models"]["DMXE"]["parameters"]
+    for k in ("n_e", "e_g", "c_k", "h0", "n_p"):
+        assert de["dense100"][k] == de["dense400"][k], k
+    assert de["dense100"]["e_g"] > 0.6 and de["dense100"]["c_k"] >= 0.0
+    assert j["models"]["DMXE"]["n_params"] == j["models"]["DMXP"]["n_params"] + 2

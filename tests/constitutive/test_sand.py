@@ -43,6 +43,46 @@ def test_elastic_response_closed_form():
     assert D[0, 1] == pytest.approx(Kb - 2 * G / 3, rel=1e-12)
 
 
+@pytest.mark.parametrize("integrator", ["explicit", "cutting_plane"])
+def test_state_dependent_elasticity_closed_form(integrator):
+    """e_g and c_k: G = G0 p_a (e_g - e)^2/(1 + e) (p/p_a)^n_e / (1 + c_k eta^2), K from
+    nu, written out independently; checked where the update is elastic (a wide cone, a
+    small increment) at an anisotropic stress (eta = 0.5), in both integrators."""
+    m = DafaliasManzari(**{**M.__dict__, "m": 0.6, "e_g": 1.3, "c_k": 0.4, "n_e": 0.1,
+                           "integrator": integrator})
+    p0, q0, e0 = 150e3, 75e3, 0.6
+    sig, sv = m.initial_state(p0=p0, e0=e0, q0=q0)
+    eta = q0 / p0
+    G = m.G0 * m.p_a * (1.3 - e0) ** 2 / (1 + e0) * (p0 / m.p_a) ** 0.1 / (1 + 0.4 * eta ** 2)
+    g = 1e-7
+    s, v, D, st = update(sig, sv, np.array([0, 0, 0, g, 0, 0]), m, convention="soil")
+    assert st == 0 and v[22] == 0.0
+    assert s[3] == pytest.approx(G * g, rel=1e-6)
+    Kb = 2 * (1 + m.nu) / (3 * (1 - 2 * m.nu)) * G
+    assert D[3, 3] == pytest.approx(G, rel=1e-6)
+    assert D[0, 0] == pytest.approx(Kb + 4 * G / 3, rel=1e-6)
+    # the defaults are the paper's: e_g = 2.97, c_k = 0
+    assert (M.e_g, M.c_k) == (2.97, 0.0)
+    with pytest.raises(ValueError, match="e_g"):
+        m.initial_state(p0=p0, e0=1.4)
+
+
+def test_tangent_against_finite_differences_state_dependent_elasticity():
+    """With c_k > 0 the moduli change with eta; the continuum tangent is still the limit
+    of the update's finite-difference Jacobian (first order in the increment)."""
+    m = DafaliasManzari(**{**M.__dict__, "e_g": 1.6, "c_k": 0.5})
+    sig, sv = m.initial_state(p0=200e3, e0=0.8)
+    de = np.array([-0.5e-4, -0.5e-4, 1e-4, 0, 0, 0])
+    for _ in range(10):
+        sig, sv, _, st = update(sig, sv, de, m, convention="soil")
+        assert st == 0
+    rng = np.random.default_rng(3)
+    dirn = np.array([-0.5, -0.5, 1.0, 0, 0, 0]) + 0.3 * rng.normal(size=6)
+    errs = tangent_errors(m, sig, sv, dirn, (1e-6, 1e-7))
+    assert errs[1] < 1e-2
+    assert 5 < errs[0] / errs[1] < 20
+
+
 def test_isotropic_compression_is_elastic_and_integrates_dp_K_deps():
     """Isotropic loading keeps r = alpha = 0 (never plastic in this model); p(eps_v)
     against an accurate quadrature of dp = K(p, e) d eps_v, e = (1+e0)exp(-eps_v) - 1."""
@@ -156,7 +196,8 @@ def test_fe_convention_and_batch():
 
 
 @pytest.mark.parametrize("kw", [dict(G0=-1), dict(nu=0.5), dict(c=1.2), dict(m=2.0),
-                                dict(xi=0), dict(h0=0), dict(p_min=-1), dict(c_z=-1)])
+                                dict(xi=0), dict(h0=0), dict(p_min=-1), dict(c_z=-1),
+                                dict(e_g=0.0), dict(e_g=11.0), dict(c_k=-0.1), dict(c_k=11.0)])
 def test_bad_parameters_are_named_value_errors(kw):
     with pytest.raises(ValueError, match=list(kw)[0]):
         DafaliasManzari(**kw)

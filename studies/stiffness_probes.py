@@ -1,0 +1,115 @@
+"""Is the DEM's elasticity the model's? (issue 25: what limits the undrained predictions.)
+
+Reads the virtual laboratory's stiffness probes (``python -m
+grainlaw.calibration.datasets.virtual_lab --probes``: small isotropic compressions from
+states along ISO, TC and CVC, seeds 1–3) and, per density (both pressures together),
+fits ``heldout.stiffness_law`` — K = K_a (p/p_a)^n_e (e_g − e)²/(1 + e) / (1 + c_k η²) —
+to the ISO and TC probes only, then predicts the CVC, TE and CVE probes, which the fit
+never saw (CVC: constant void ratio, p′ up to 16 p0, the stress ratio alone changes the
+stiffness there; TE and CVE: the other Lode angle). Probes from a liquefied state
+(p′ < 0.2 p0) are left out. Also fits the same law with Hardin's e_g = 2.97 and c_k = 0 (the published
+Dafalias–Manzari elasticity, n_e free) for comparison. One JSON line; ``--chart FILE``
+draws K_law against K_DEM.
+
+    python studies/stiffness_probes.py [--root DIR] [--json] [--chart docs/img/stiffness_probes.png]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from grainlaw.calibration import heldout as H
+from grainlaw.calibration.datasets import load_probes
+from grainlaw.calibration.datasets.virtual_lab import SCENES
+from grainlaw.constitutive.csl import P_ATM
+
+
+def law_K(law, r):
+    return (law["K_a"] * (r["p"] / P_ATM) ** law["n_e"] * (law["e_g"] - r["e"]) ** 2
+            / (1 + r["e"]) / (1 + law["c_k"] * r["eta"] ** 2))
+
+
+def hardin_only(rows):
+    """K = K_a (p/p_a)^n (2.97 − e)²/(1 + e): the published void-ratio function, no c_k."""
+    p = np.array([r["p"] for r in rows])
+    e = np.array([r["e"] for r in rows])
+    K = np.array([r["K"] for r in rows])
+    y = np.log(K) - 2 * np.log(2.97 - e) + np.log1p(e)
+    A = np.column_stack([np.ones_like(p), np.log(p / P_ATM)])
+    (lk, n), *_ = np.linalg.lstsq(A, y, rcond=None)
+    return dict(K_a=float(np.exp(lk)), n_e=float(n), e_g=2.97, c_k=0.0)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--root", default=None)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--chart", default=None)
+    a = ap.parse_args(argv)
+    dens = {"dense": ("dense100", "dense400"), "loose": ("loose100", "loose400"),
+            "all": tuple(SCENES)}
+    out, pts = {}, {}
+    for d, scenes in dens.items():
+        rows = [dict(r, scene=sc) for sc in scenes for r in load_probes(sc, root=a.root)]
+        cal = [r for r in rows if r["path"] in ("ISO", "TC")]
+        # a probe from a liquefied state (p′ < 0.2 p0, loose CVC) has no elastic meaning
+        held = [r for r in rows if r["path"] not in ("ISO", "TC")
+                and r["p"] > 0.2 * SCENES[r["scene"]][1]]
+        law = H.stiffness_law(cal)
+        pub = hardin_only(cal)
+        res = {}
+        for name, lw in (("law", law), ("published", pub)):
+            parts = [("calibration", cal)] + [(f"{pn}_heldout", [r for r in held
+                                                                  if r["path"] == pn])
+                                              for pn in ("CVC", "TE", "CVE")]
+            for part, rr in parts:
+                if not rr:
+                    continue
+                err = np.array([law_K(lw, r) / r["K"] - 1 for r in rr])
+                res[f"{name}_{part}"] = dict(rms=float(np.sqrt(np.mean(err ** 2))),
+                                             mean=float(np.mean(err)),
+                                             worst=float(err[np.argmax(np.abs(err))]))
+        out[d] = dict(law={k: round(v, 5) if isinstance(v, float) else v
+                           for k, v in law.items()},
+                      published={k: round(v, 5) for k, v in pub.items()},
+                      K_range_MPa=[round(min(r["K"] for r in rows) / 1e6, 2),
+                                   round(max(r["K"] for r in rows) / 1e6, 2)],
+                      max_dq_dp=round(max(abs(r["dq_dp"]) for r in rows), 3), **res)
+        pts[d] = (rows, law, pub)
+    if a.chart:
+        from matplotlib.figure import Figure
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        fig = Figure(figsize=(13, 4.2))
+        FigureCanvasAgg(fig)
+        for k, (d, (rows, law, pub)) in enumerate(pts.items()):
+            ax = fig.add_subplot(1, len(pts), k + 1)
+            for path, mk in (("ISO", "s"), ("TC", "o"), ("CVC", "^"), ("TE", "v"),
+                             ("CVE", "D")):
+                rr = [r for r in rows if r["path"] == path
+                      and r["p"] > 0.2 * SCENES[r["scene"]][1]]
+                if not rr:
+                    continue
+                x = [r["K"] / 1e6 for r in rr]
+                ax.scatter(x, [law_K(law, r) / 1e6 for r in rr], marker=mk, s=22,
+                           label=f"{path}" + ("" if path in ("ISO", "TC") else " (held out)"))
+                ax.scatter(x, [law_K(pub, r) / 1e6 for r in rr], marker=mk, s=14,
+                           facecolors="none", edgecolors="gray",
+                           label=f"{path}: e_g = 2.97, c_k = 0" if k == 0 else None)
+            lo = min(r["K"] for r in rows) / 1e6 * 0.8
+            hi = max(r["K"] for r in rows) / 1e6 * 1.2
+            ax.plot([lo, hi], [lo, hi], "k-", lw=0.7)
+            ax.set(xlabel="K of the DEM probe (MPa)", ylabel="K of the law (MPa)",
+                   title=f"{d}: e_g = {law['e_g']:.2f}, c_k = {law['c_k']:.2f}, "
+                         f"n_e = {law['n_e']:.2f}", xlim=(lo, hi), ylim=(lo, hi))
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=6)
+        fig.tight_layout()
+        fig.savefig(a.chart, dpi=90)
+    line = dict(study="stiffness_probes", densities=out)
+    print(json.dumps(line) if a.json else json.dumps(line, indent=1))
+
+
+if __name__ == "__main__":
+    main()
