@@ -85,22 +85,17 @@ def _pressure_factor(x, ne):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
-def _state_factor(e, y, p, pr):
-    """(e_g - e)^2/(1 + e) / (1 + c_k eta^2) of the elastic moduli, eta = q/p of the
-    stress in y[0:6] (tensor shear components) at mean stress p > 0: Hardin's void-ratio
-    function with e_g (2.97 in Dafalias & Manzari 2004) and the DEM's loss of stiffness
-    under a deviatoric stress (c_k = 0 in the paper; docs/heldout.md, "stiffness
-    probes")."""
-    f = (pr[Q_EG] - e) ** 2 / (1.0 + e)
-    ck = pr[Q_CK]
-    if ck == 0.0:
-        return f
+def _softening(y, p, ck):
+    """1 + c_k eta^2, the divisor of the elastic moduli under a deviatoric stress, eta =
+    q/p of the stress in y[0:6] (tensor shear components) at mean stress p > 0 (the DEM's
+    loss of stiffness at constant void ratio; c_k = 0 in the paper, docs/heldout.md,
+    "stiffness probes")."""
     s2 = 0.0
     for i in range(3):
         d = y[i] - p
         s2 += d * d
     s2 += 2.0 * (y[3] * y[3] + y[4] * y[4] + y[5] * y[5])
-    return f / (1.0 + ck * 1.5 * s2 / (p * p))
+    return 1.0 + ck * 1.5 * s2 / (p * p)
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
@@ -112,7 +107,10 @@ def moduli(p, e, pr, y):
     (docs/heldout.md)."""
     pa = pr[Q_PA]
     pp = max(p, pr[Q_PMIN])
-    G = pr[Q_G0] * pa * _state_factor(e, y, pp, pr) * _pressure_factor(pp / pa, pr[Q_NE])
+    # (e_g - e)^2/(1 + e): Hardin's void-ratio function, e_g = 2.97 in the paper
+    G = pr[Q_G0] * pa * (pr[Q_EG] - e) ** 2 / (1.0 + e) * _pressure_factor(pp / pa, pr[Q_NE])
+    if pr[Q_CK] != 0.0:
+        G /= _softening(y, pp, pr[Q_CK])
     nu = pr[Q_NU]
     return G, 2.0 * (1.0 + nu) / (3.0 * (1.0 - 2.0 * nu)) * G
 
@@ -190,8 +188,9 @@ def _plastic(y, ain, pr, w, stiff=True):
     lp = math.log(max(p, pr[Q_PMIN]) / pa)
     sp = math.sqrt(max(p, pr[Q_PMIN]) / pa)
     ne = pr[Q_NE]
-    G = (pr[Q_G0] * pa * _state_factor(e, y, max(p, pr[Q_PMIN]), pr)
-         * (sp if ne == 0.5 else math.exp(ne * lp)))
+    G = pr[Q_G0] * pa * (pr[Q_EG] - e) ** 2 / (1.0 + e) * (sp if ne == 0.5 else math.exp(ne * lp))
+    if pr[Q_CK] != 0.0:
+        G /= _softening(y, max(p, pr[Q_PMIN]), pr[Q_CK])
     nu = pr[Q_NU]
     K = 2.0 * (1.0 + nu) / (3.0 * (1.0 - 2.0 * nu)) * G
     c = pr[Q_C]

@@ -315,6 +315,17 @@ def test_stability_battery_10000_random_increments():
     check_battery(M, update_batch(sig, sv, de, M, convention="soil", check=False))
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("integrator", ["explicit", "cutting_plane"])
+def test_stability_battery_state_dependent_elasticity(integrator):
+    """The battery with the DEM-like elasticity (e_g = 1.4 above every void ratio there,
+    c_k = 0.2, n_e = 0.1): ``check_battery`` in both integrators."""
+    m = DafaliasManzari(**{**M.__dict__, "e_g": 1.4, "c_k": 0.2, "n_e": 0.1,
+                           "integrator": integrator})
+    sig, sv, de = battery_inputs()
+    check_battery(m, update_batch(sig, sv, de, m, convention="soil", check=False))
+
+
 def test_noncoaxiality_angles_closed_form():
     """alpha, beta of seed 003 eqs. 6-8 on constructed data: stress at 30 deg from the
     vertical (tan 60 = 2 s13/(s33 - s11)), plastic strain increments at 45 deg (pure
