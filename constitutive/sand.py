@@ -104,8 +104,8 @@ class DafaliasManzari:
     the peak's Lode dependence differs from the critical state's where c_nb != 1 (the
     paper has 1); at psi = 0 it has no effect, so the critical state stays unique;
     ``n_p`` -- the dilatancy's own pressure dependence, A_d = A0 (1 + <z:n>)(p/p_a)^-n_p,
-    [-1, 1] (the paper has 0): at the same eta and psi a dense DEM sample dilates a third
-    less undrained, at higher p, than drained (docs/heldout.md).
+    [-1, 1] (the paper has 0): the dense DEM's drained dilatancy falls with p at the same
+    psi (docs/heldout.md).
 
     Two more of the elasticity, measured on the DEM by stiffness probes
     (docs/heldout.md): ``e_g`` -- the constant of Hardin's void-ratio function

@@ -7,7 +7,7 @@ fits ``heldout.stiffness_law`` — K = K_a (p/p_a)^n_e (e_g − e)²/(1 + e) / (
 to the ISO and TC probes only, then predicts the CVC, TE and CVE probes, which the fit
 never saw (CVC: constant void ratio, p′ up to 16 p0, the stress ratio alone changes the
 stiffness there; TE and CVE: the other Lode angle). Probes from a liquefied state
-(p′ < 0.2 p0) are left out. Also fits the same law with Hardin's e_g = 2.97 and c_k = 0 (the published
+(p′ < 0.2 p0, or K ≤ 0: a loose sample collapsing under the probe) are left out. Also fits the same law with Hardin's e_g = 2.97 and c_k = 0 (the published
 Dafalias–Manzari elasticity, n_e free) for comparison. One JSON line; ``--chart FILE``
 draws K_law against K_DEM.
 
@@ -29,6 +29,10 @@ from grainlaw.constitutive.csl import P_ATM
 def law_K(law, r):
     return (law["K_a"] * (r["p"] / P_ATM) ** law["n_e"] * (law["e_g"] - r["e"]) ** 2
             / (1 + r["e"]) / (1 + law["c_k"] * r["eta"] ** 2))
+
+
+def _elastic(r):
+    return r["K"] > 0 and r["p"] > 0.2 * SCENES[r["scene"]][1]
 
 
 def hardin_only(rows):
@@ -54,9 +58,9 @@ def main(argv=None):
     for d, scenes in dens.items():
         rows = [dict(r, scene=sc) for sc in scenes for r in load_probes(sc, root=a.root)]
         cal = [r for r in rows if r["path"] in ("ISO", "TC")]
-        # a probe from a liquefied state (p′ < 0.2 p0, loose CVC) has no elastic meaning
-        held = [r for r in rows if r["path"] not in ("ISO", "TC")
-                and r["p"] > 0.2 * SCENES[r["scene"]][1]]
+        # a probe from a liquefying state (p′ < 0.2 p0, or K <= 0: the loose sample
+        # collapses under the probe) has no elastic meaning
+        held = [r for r in rows if r["path"] not in ("ISO", "TC") and _elastic(r)]
         law = H.stiffness_law(cal)
         pub = hardin_only(cal)
         res = {}
@@ -74,9 +78,10 @@ def main(argv=None):
         out[d] = dict(law={k: round(v, 5) if isinstance(v, float) else v
                            for k, v in law.items()},
                       published={k: round(v, 5) for k, v in pub.items()},
-                      K_range_MPa=[round(min(r["K"] for r in rows) / 1e6, 2),
+                      K_range_MPa=[round(min(r["K"] for r in rows if _elastic(r)) / 1e6, 2),
                                    round(max(r["K"] for r in rows) / 1e6, 2)],
-                      max_dq_dp=round(max(abs(r["dq_dp"]) for r in rows), 3), **res)
+                      max_dq_dp=round(max(abs(r["dq_dp"]) for r in rows if _elastic(r)), 3),
+                      left_out=sum(not _elastic(r) for r in rows), **res)
         pts[d] = (rows, law, pub)
     if a.chart:
         from matplotlib.figure import Figure
@@ -87,8 +92,7 @@ def main(argv=None):
             ax = fig.add_subplot(1, len(pts), k + 1)
             for path, mk in (("ISO", "s"), ("TC", "o"), ("CVC", "^"), ("TE", "v"),
                              ("CVE", "D")):
-                rr = [r for r in rows if r["path"] == path
-                      and r["p"] > 0.2 * SCENES[r["scene"]][1]]
+                rr = [r for r in rows if r["path"] == path and _elastic(r)]
                 if not rr:
                     continue
                 x = [r["K"] / 1e6 for r in rr]
@@ -97,7 +101,7 @@ def main(argv=None):
                 ax.scatter(x, [law_K(pub, r) / 1e6 for r in rr], marker=mk, s=14,
                            facecolors="none", edgecolors="gray",
                            label=f"{path}: e_g = 2.97, c_k = 0" if k == 0 else None)
-            lo = min(r["K"] for r in rows) / 1e6 * 0.8
+            lo = min(r["K"] for r in rows if _elastic(r)) / 1e6 * 0.8
             hi = max(r["K"] for r in rows) / 1e6 * 1.2
             ax.plot([lo, hi], [lo, hi], "k-", lw=0.7)
             ax.set(xlabel="K of the DEM probe (MPa)", ylabel="K of the law (MPa)",

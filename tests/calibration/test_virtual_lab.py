@@ -82,6 +82,52 @@ def test_command_small(tmp_path):
         load_virtual_lab("loose100", paths=["TC"], n=VL.SMALL["n"], root=out)
 
 
+@pytest.mark.slow
+def test_stiffness_probes_small_resume_and_loader(tmp_path):
+    """--probes at a tiny size: one row per level with its starting state, K > 0 for a
+    loading probe of a dense sample, the isotropic probe nearly free of deviator change;
+    a second call adds only the paths a seed lacks; load_probes filters by path."""
+    from grainlaw.calibration.datasets import load_probes
+    out = tmp_path / "vl"
+    lv = {"ISO": (1.5,), "TC": (0.01,), "CVC": (0.01,), "TE": (0.01,), "CVE": (0.01,)}
+    VL.generate_probes(out, n=150, seeds=(1,), scenes=("dense100",), names=("ISO", "TC"),
+                       levels=lv, log=lambda m: None)
+    rows = load_probes("dense100", root=out)
+    assert [r["path"] for r in rows] == ["ISO", "TC"]
+    iso, tc = rows
+    assert iso["p"] == pytest.approx(150e3, rel=0.02) and abs(iso["eta"]) < 0.05
+    assert tc["eta"] > 0.5 and all(r["K"] > 0 and r["seed"] == 1 for r in rows)
+    assert abs(iso["dq_dp"]) < 0.2
+    assert rows[0]["dev"] == pytest.approx(3 * VL.PROBE_STRAIN, rel=0.05)
+    VL.generate_probes(out, n=150, seeds=(1,), scenes=("dense100",), names=("ISO", "TC", "TE"),
+                       levels=lv, log=lambda m: None)
+    again = load_probes("dense100", root=out)
+    assert again[:2] == rows and [r["path"] for r in again[2:]] == ["TE"]
+    assert [r["path"] for r in load_probes("dense100", ("TE",), root=out)] == ["TE"]
+    doc = json.loads((out / "probes.json").read_text())
+    assert len(doc["provenance_history"]) == 1
+    with pytest.raises(FileNotFoundError, match="--probes"):
+        load_probes("loose100", root=out)
+    with pytest.raises(ValueError, match="probe path"):
+        VL.probe_path("PSC", 1e5, 0.01)
+
+
+def test_the_shipped_probes_give_the_documented_law():
+    """The packaged probes and stiffness_law: the law of docs/heldout.md (ISO + TC of the
+    four scenes) and its dense CVC prediction within 5 % RMS."""
+    from grainlaw.calibration import heldout as H
+    from grainlaw.calibration.datasets import load_probes
+    from grainlaw.constitutive.csl import P_ATM
+    cal = [r for sc in VL.SCENES for r in load_probes(sc, ("ISO", "TC"), root=VL.PACKAGED)]
+    law = H.stiffness_law(cal)
+    assert law["n_probes"] == 120
+    assert law["e_g"] == pytest.approx(1.39, abs=0.01) and law["c_k"] == pytest.approx(0.19, abs=0.01)
+    cvc = [r for sc in ("dense100", "dense400") for r in load_probes(sc, ("CVC",), root=VL.PACKAGED)]
+    err = [law["K_a"] * (r["p"] / P_ATM) ** law["n_e"] * (law["e_g"] - r["e"]) ** 2
+           / (1 + r["e"]) / (1 + law["c_k"] * r["eta"] ** 2) / r["K"] - 1 for r in cvc]
+    assert float(np.sqrt(np.mean(np.square(err)))) < 0.05
+
+
 def test_the_shipped_dataset_loads_seed_averaged_with_its_scatter():
     """The production means ship with the package: every scene has its drained TC averaged
     over three seeds, strained to 25 %, with a finite scatter band."""
