@@ -84,7 +84,9 @@ def _pressure_factor(x, ne):
     return math.exp(ne * math.log(x))
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False, inline="always")
+# called, not inlined: it runs only where c_k != 0, and each of the nine call sites would
+# otherwise compile its loop again
+@njit(cache=True, fastmath=_FM, error_model="numpy", _nrt=False)
 def _softening(y, p, ck):
     """1 + c_k eta^2, the divisor of the elastic moduli under a deviatoric stress, eta =
     q/p of the stress in y[0:6] (tensor shear components) at mean stress p > 0 (the DEM's
