@@ -170,3 +170,14 @@ def test_dm_constants_with_the_probes_elasticity():
     assert Gb == pytest.approx(Ga, rel=1e-12)
     assert (b["e_g"], b["c_k"], b["n_e"]) == (1.3, 0.3, 0.05)
     assert "e_g" not in a and "c_k" not in a
+
+
+def test_dmxe_names_its_missing_probes_and_sibling():
+    exps = {"ISO": None, "TC": None, "TE": None}
+    with pytest.raises(ValueError, match="DMXE: give the other pressure"):
+        H.fit_model("DMXE", exps)
+    with pytest.raises(ValueError, match="DMXE: give the stiffness probes"):
+        H.fit_model("DMXE", exps, sibling=("dense400", exps))
+    with pytest.raises(ValueError, match="no stiffness probes of dense100"):
+        H.virtual_lab_table({"dense100": {}, "dense400": {}}, ("DMXE",), probes=None,
+                            log=lambda m: (_ for _ in ()).throw(ValueError(m)))
