@@ -161,8 +161,9 @@ def main(argv=None) -> int:
         VL.generate(root, log=log, **VL.SMALL)
         n, scenes = VL.SMALL["n"], VL.SMALL["scenes"]
         if "DMXE" in a.models.split(","):
+            # the law's calibration paths only: DMXE reads no other probe
             VL.generate_probes(root, n=n, seeds=VL.SMALL["seeds"], scenes=scenes,
-                               levels=VL.SMALL_PROBE_LEVELS, log=log)
+                               names=("ISO", "TC"), levels=VL.SMALL_PROBE_LEVELS, log=log)
     else:
         root = Path(a.root) if a.root else VL.default_root()
         n, scenes = a.n or VL.N_PRODUCTION, tuple(VL.SCENES)
