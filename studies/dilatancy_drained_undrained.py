@@ -9,6 +9,9 @@ an undrained path. Measured on the virtual laboratory's seed means, scene by sce
 * ψ = e − e_c(p) on the CSL of the four scenes' TC critical states (``heldout.csl_from``);
 * D by central differences of ε_v^p against ε_q^p on each path's strain grid.
 
+Also (``eta_at_psi`` in the JSON): the stress ratio of the undrained and the drained path
+at the same ψ, on a grid of ψ.
+
 Pairs each undrained point with the drained TC point of the same scene nearest in (η, ψ)
 (within Δη = 0.03 and Δψ = 0.01) and compares the two D's: if D(η, ψ) held, their ratio would be 1 within the
 seed-scatter. Writes the chart ``docs/img/dilatancy_drained_undrained.png`` and one JSON line.
@@ -69,6 +72,28 @@ def elasticity(scene, d, mode, law=None):
 
 
 PAIRS = (("CVC", "TC"), ("CVE", "TE"))
+PSI_GRID = (-0.12, -0.10, -0.08, -0.06, -0.04)
+
+
+def eta_at_psi(d, csl, undrained, drained, grid=PSI_GRID):
+    """|η| and p/p0 of the undrained and the drained path at the same ψ (past 1 % axial
+    strain, ψ on ``csl``), interpolated on ``grid`` where both paths pass it:
+    {ψ: (η_u, η_d, p_u/p0, p_d/p0)}."""
+    cur = []
+    for name in (undrained, drained):
+        e = d[name]
+        k = np.abs(e.axial_strain) > 0.01
+        psi = (e.column("e") - csl.e_c(e.column("p")))[k]
+        o = np.argsort(psi)
+        cur.append((psi[o], np.abs(e.column("eta"))[k][o],
+                    (e.column("p") / e.column("p")[0])[k][o]))
+    out = {}
+    for ps in grid:
+        if all(c[0][0] <= ps <= c[0][-1] for c in cur):
+            (u, du, pu), (dd, ed, pd) = [(c[0], np.interp(ps, c[0], c[1]),
+                                          np.interp(ps, c[0], c[2])) for c in cur]
+            out[ps] = tuple(round(float(x), 3) for x in (du, ed, pu, pd))
+    return out
 
 
 def compare(scene: str, csl, mode="iso", law=None) -> dict:
@@ -96,6 +121,8 @@ def compare(scene: str, csl, mode="iso", law=None) -> dict:
         out[pn] = dict(pairs=pairs, undrained=[a.tolist() for a in (cv[0], psi_cv, cv[3])],
                        drained=[a.tolist() for a in (dr[0], psi_dr, dr[3])])
     out["TC"] = out["CVC"]["drained"] if "CVC" in out else None
+    out["eta_at_psi"] = {pn: eta_at_psi(d, csl, pn, dn) for pn, dn in PAIRS
+                         if pn in d and dn in d}
     out["M"] = M
     return out
 
@@ -131,6 +158,8 @@ def main(argv=None):
                 D_undrained=float(np.median([u[2] for u in pr])),
                 D_drained=float(np.median([u[5] for u in pr])),
                 median_p_ratio=float(np.median([u[6] for u in pr])))
+        summary[s]["eta_at_psi"] = {pn: {str(k): v for k, v in t.items()}
+                                    for pn, t in r["eta_at_psi"].items()}
     if a.chart:
         from matplotlib.figure import Figure
         from matplotlib.backends.backend_agg import FigureCanvasAgg
