@@ -8,7 +8,9 @@ to the ISO and TC probes only, then predicts the CVC, TE and CVE probes, which t
 never saw (CVC: constant void ratio, p′ up to 16 p0, the stress ratio alone changes the
 stiffness there; TE and CVE: the other Lode angle). Probes from a liquefied state
 (p′ < 0.2 p0, or K ≤ 0: a loose sample collapsing under the probe) are left out. Also fits the same law with Hardin's e_g = 2.97 and c_k = 0 (the published
-Dafalias–Manzari elasticity, n_e free) for comparison. One JSON line; ``--chart FILE``
+Dafalias–Manzari elasticity, n_e free) for comparison, and ``lode_on_iso_tc_te``: the law
+fitted with the TE probes too, with and without η/g on the extension paths (is the
+softening Lode-dependent?). One JSON line; ``--chart FILE``
 draws K_law against K_DEM.
 
     python studies/stiffness_probes.py [--root DIR] [--json] [--chart docs/img/stiffness_probes.png]
@@ -46,6 +48,34 @@ def hardin_only(rows):
     return dict(K_a=float(np.exp(lk)), n_e=float(n), e_g=2.97, c_k=0.0)
 
 
+EXTENSION = ("TE", "CVE")
+
+
+def lode_law(cal):
+    """The law with η/g on the extension paths (g fitted, one more parameter), least
+    squares in log K on ``cal`` (which must hold extension probes): is the DEM's
+    softening per η² Lode-dependent? Returns the five parameters and rms."""
+    from scipy.optimize import least_squares
+    p, e, eta, K = (np.array([r[k] for r in cal], float) for k in ("p", "e", "eta", "K"))
+    ext = np.array([r["path"] in EXTENSION for r in cal])
+
+    def res(x):
+        lKa, n, eg, ck, g = x
+        h = np.where(ext, eta / g, eta)
+        return (lKa + n * np.log(p / P_ATM) + 2 * np.log(eg - e) - np.log1p(e)
+                - np.log1p(ck * h ** 2) - np.log(K))
+    r = least_squares(res, [np.log(4e7), 0.03, e.max() + 0.5, 0.2, 0.9],
+                      bounds=([-np.inf, 0, e.max() + 0.01, 0, 0.3], [np.inf, 0.95, 10, 10, 1.5]))
+    lKa, n, eg, ck, g = r.x
+    return dict(K_a=float(np.exp(lKa)), n_e=float(n), e_g=float(eg), c_k=float(ck),
+                g=float(g), rms=float(np.sqrt(np.mean(r.fun ** 2))))
+
+
+def lode_K(law, r):
+    eta = r["eta"] / law["g"] if r["path"] in EXTENSION else r["eta"]
+    return law_K(dict(law, c_k=law["c_k"]), dict(r, eta=eta))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", default=None)
@@ -75,7 +105,18 @@ def main(argv=None):
                 res[f"{name}_{part}"] = dict(rms=float(np.sqrt(np.mean(err ** 2))),
                                              mean=float(np.mean(err)),
                                              worst=float(err[np.argmax(np.abs(err))]))
-        out[d] = dict(law={k: round(v, 5) if isinstance(v, float) else v
+        # the Lode question, answered with the TE probes as calibration too
+        cal3 = [r for r in rows if r["path"] in ("ISO", "TC", "TE") and _elastic(r)]
+        ll = lode_law(cal3)
+        lode = dict(law={k: round(v, 5) for k, v in ll.items()})
+        for name, fn in (("eta_only", lambda r: law_K(H.stiffness_law(cal3), r)),
+                         ("lode", lambda r: lode_K(ll, r))):
+            for pn in ("TE", "CVE", "CVC"):
+                err = np.array([fn(r) / r["K"] - 1 for r in rows
+                                if r["path"] == pn and _elastic(r)])
+                lode[f"{name}_{pn}"] = dict(rms=round(float(np.sqrt(np.mean(err ** 2))), 4),
+                                            mean=round(float(np.mean(err)), 4))
+        out[d] = dict(lode_on_iso_tc_te=lode, law={k: round(v, 5) if isinstance(v, float) else v
                            for k, v in law.items()},
                       published={k: round(v, 5) for k, v in pub.items()},
                       K_range_MPa=[round(min(r["K"] for r in rows if _elastic(r)) / 1e6, 2),
