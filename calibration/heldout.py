@@ -378,10 +378,18 @@ def stiffness_law(rows) -> dict:
     from grainlaw.constitutive.csl import P_ATM
     if len(rows) < 6:
         raise ValueError(f"stiffness_law: needs >= 6 probes, got {len(rows)}")
-    p = np.array([r["p"] for r in rows], float)
-    e = np.array([r["e"] for r in rows], float)
-    eta = np.array([r["eta"] for r in rows], float)
-    K = np.array([r["K"] for r in rows], float)
+    cols = {}
+    for k in ("p", "e", "eta", "K"):
+        try:
+            cols[k] = np.array([r[k] for r in rows], float)
+        except (KeyError, TypeError):
+            raise ValueError(f"stiffness_law: every probe needs '{k}' (rows of "
+                             "datasets.load_probes)") from None
+        if not np.all(np.isfinite(cols[k])):
+            raise ValueError(f"stiffness_law: '{k}' must be finite in every probe")
+    p, e, eta, K = cols["p"], cols["e"], cols["eta"], cols["K"]
+    if not (np.all(p > 0) and np.all(e > 0)):
+        raise ValueError("stiffness_law: p (Pa) and e must be > 0 in every probe")
     if not np.all(K > 0):
         raise ValueError("stiffness_law: every probe's K must be > 0 (a probe that unloads?)")
     if not np.max(np.abs(eta)) > 0.3:

@@ -24,9 +24,12 @@ def load_probes(scene: str = "dense100", paths=None, *, root=None) -> list:
     only these (e.g. ("ISO", "TC"), the calibration paths). ``root`` as for
     :func:`load_virtual_lab`; FileNotFoundError names the command that makes it."""
     import json
-    from .virtual_lab import SCENES, default_root
+    from .virtual_lab import SCENES, PROBE_LEVELS, default_root
     if scene not in SCENES:
         raise ValueError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
+    bad = [p for p in (paths or ()) if p not in PROBE_LEVELS]
+    if bad:
+        raise ValueError(f"paths {bad} unknown; allowed: {', '.join(PROBE_LEVELS)}")
     root = Path(root) if root is not None else default_root()
     f = root / "probes.json"
     if not f.exists() and root != PACKAGED_ROOT and (PACKAGED_ROOT / "probes.json").exists():

@@ -222,6 +222,12 @@ def probe_path(name: str, p0: float, level: float) -> P.Path:
     ``PROBE_STRAIN`` per axis, strain controlled, no shear strain."""
     if name not in PROBE_LEVELS:
         raise ValueError(f"probe path {name!r} unknown; allowed: {', '.join(PROBE_LEVELS)}")
+    lv = float(level)
+    if name == "ISO" and not (math.isfinite(lv) and lv > 0):
+        raise ValueError(f"level of an ISO probe (p/p0) must be > 0, got {level!r}")
+    if name != "ISO" and not (math.isfinite(lv) and 0 < lv < 1):
+        raise ValueError(f"level of a {name} probe (|axial strain|) must be in (0, 1), "
+                         f"got {level!r}")
     main = P.isotropic(level * p0) if name == "ISO" else lab_path(name, p0, level)
     r = 1e-3
     probe = P.Segment(3, strain_rate={"11": r, "22": r, "33": r, "12": 0.0, "13": 0.0,
@@ -269,6 +275,12 @@ def generate_probes(out=DEFAULT_OUT, *, n: int = N_PRODUCTION, seeds=SEEDS,
     ({"provenance": ..., "rows": {scene: [row + seed]}}) after each (scene, seed); the
     paths a (scene, seed) already has there are skipped."""
     from grainlaw.dem.lab import Sample
+    bad = [nm for nm in names if nm not in PROBE_LEVELS]
+    if bad:
+        raise ValueError(f"probe paths {bad} unknown; allowed: {', '.join(PROBE_LEVELS)}")
+    bad = [sc for sc in scenes if sc not in SCENES]
+    if bad:
+        raise ValueError(f"scenes {bad} unknown; allowed: {', '.join(SCENES)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     f = out / "probes.json"

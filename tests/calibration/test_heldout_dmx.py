@@ -181,3 +181,15 @@ def test_dmxe_names_its_missing_probes_and_sibling():
     with pytest.raises(ValueError, match="no stiffness probes of dense100"):
         H.virtual_lab_table({"dense100": {}, "dense400": {}}, ("DMXE",), probes=None,
                             log=lambda m: (_ for _ in ()).throw(ValueError(m)))
+
+
+@pytest.mark.parametrize("key, value", [("p", float("nan")), ("p", -1.0), ("e", 0.0),
+                                        ("eta", float("inf")), ("e", None)])
+def test_stiffness_law_names_bad_probe_values(key, value):
+    rows = _probes(5e7, 0.0, 1.25, 0.25)
+    rows[3] = dict(rows[3], **{key: value})
+    with pytest.raises(ValueError, match=f"'{key}'|{key} "):
+        H.stiffness_law(rows)
+    good = _probes(5e7, 0.0, 1.25, 0.25)
+    with pytest.raises(ValueError, match="needs 'eta'"):
+        H.stiffness_law([{k: v for k, v in r.items() if k != "eta"} for r in good])

@@ -110,6 +110,13 @@ def test_stiffness_probes_small_resume_and_loader(tmp_path):
         load_probes("loose100", root=out)
     with pytest.raises(ValueError, match="probe path"):
         VL.probe_path("PSC", 1e5, 0.01)
+    for name, bad in (("TC", 0.0), ("TC", -0.01), ("CVE", 1.2), ("ISO", float("nan"))):
+        with pytest.raises(ValueError, match=f"level of an? {name}"):
+            VL.probe_path(name, 1e5, bad)
+    with pytest.raises(ValueError, match="PSC"):
+        VL.generate_probes(out, names=("PSC",), scenes=("dense100",), seeds=(1,), n=150)
+    with pytest.raises(ValueError, match="paths"):
+        load_probes("dense100", ("XX",), root=out)
 
 
 def test_the_shipped_probes_give_the_documented_law():

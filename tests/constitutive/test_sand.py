@@ -19,12 +19,12 @@ def _moduli(p, e, m=M):
     return G, 2 * (1 + m.nu) / (3 * (1 - 2 * m.nu)) * G
 
 
-def _on_cone(p0=200e3, e0=0.80, n=10):
-    """A state on the cone after a short drained-like compression."""
-    sig, sv = M.initial_state(p0=p0, e0=e0)
+def _on_cone(p0=200e3, e0=0.80, n=10, m=M):
+    """A state of model ``m`` on the cone after a short drained-like compression."""
+    sig, sv = m.initial_state(p0=p0, e0=e0)
     de = np.array([-0.5e-4, -0.5e-4, 1e-4, 0, 0, 0])
     for _ in range(n):
-        sig, sv, _, st = update(sig, sv, de, M, convention="soil")
+        sig, sv, _, st = update(sig, sv, de, m, convention="soil")
         assert st == 0
     return sig, sv
 
@@ -71,11 +71,7 @@ def test_tangent_against_finite_differences_state_dependent_elasticity():
     """With c_k > 0 the moduli change with eta; the continuum tangent is still the limit
     of the update's finite-difference Jacobian (first order in the increment)."""
     m = DafaliasManzari(**{**M.__dict__, "e_g": 1.6, "c_k": 0.5})
-    sig, sv = m.initial_state(p0=200e3, e0=0.8)
-    de = np.array([-0.5e-4, -0.5e-4, 1e-4, 0, 0, 0])
-    for _ in range(10):
-        sig, sv, _, st = update(sig, sv, de, m, convention="soil")
-        assert st == 0
+    sig, sv = _on_cone(m=m)
     rng = np.random.default_rng(3)
     dirn = np.array([-0.5, -0.5, 1.0, 0, 0, 0]) + 0.3 * rng.normal(size=6)
     errs = tangent_errors(m, sig, sv, dirn, (1e-6, 1e-7))

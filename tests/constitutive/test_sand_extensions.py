@@ -125,13 +125,9 @@ def test_bad_extension_parameters_are_named(kw):
 
 @pytest.mark.parametrize("n_e", [0.0, 0.2])
 def test_tangent_against_finite_differences_with_exponent(n_e):
-    from test_sand import tangent_errors
+    from test_sand import tangent_errors, _on_cone
     m = dataclasses.replace(TOYOURA, n_e=n_e, c_nb=0.7)
-    sig, sv = m.initial_state(p0=200e3, e0=0.8)
-    de = np.array([-0.5e-4, -0.5e-4, 1e-4, 0, 0, 0])
-    for _ in range(10):
-        sig, sv, _, st = update(sig, sv, de, m, convention="soil")
-        assert st == 0
+    sig, sv = _on_cone(m=m)
     rng = np.random.default_rng(3)
     dirn = np.array([-0.5, -0.5, 1.0, 0, 0, 0]) + 0.3 * rng.normal(size=6)
     errs = tangent_errors(m, sig, sv, dirn, (1e-6, 1e-7))
