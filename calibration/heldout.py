@@ -365,6 +365,15 @@ def elastic_exponent(iso: Experiment) -> dict:
                 rms=float(np.sqrt(np.mean(r.fun ** 2))))
 
 
+def stiffness_K(law: dict, p, e, eta):
+    """The bulk modulus (Pa) of :func:`stiffness_law`'s law ``law`` (K_a in Pa, n_e, e_g,
+    c_k) at mean stress p (Pa), void ratio e and stress ratio η (arrays or numbers):
+    K_a (p/p_a)^n_e (e_g − e)²/(1 + e) / (1 + c_k η²)."""
+    from grainlaw.constitutive.csl import P_ATM
+    return (law["K_a"] * (np.asarray(p) / P_ATM) ** law["n_e"] * (law["e_g"] - np.asarray(e)) ** 2
+            / (1 + np.asarray(e)) / (1 + law["c_k"] * np.asarray(eta) ** 2))
+
+
 def stiffness_law(rows) -> dict:
     """The elastic bulk modulus of the DEM's stiffness probes (rows of
     ``datasets.load_probes``: p in Pa, e, eta, K in Pa) fitted, least squares in log K,
@@ -375,7 +384,6 @@ def stiffness_law(rows) -> dict:
     when the rows cannot identify the four: fewer than 6, no probe at η > 0.3, or a void
     ratio range under 0.02."""
     from scipy.optimize import least_squares
-    from grainlaw.constitutive.csl import P_ATM
     if len(rows) < 6:
         raise ValueError(f"stiffness_law: needs >= 6 probes, got {len(rows)}")
     cols = {}
@@ -401,9 +409,8 @@ def stiffness_law(rows) -> dict:
     emax = float(e.max())
 
     def res(x):
-        lKa, n, eg, ck = x
-        return (lKa + n * np.log(p / P_ATM) + 2 * np.log(eg - e) - np.log1p(e)
-                - np.log1p(ck * eta ** 2) - np.log(K))
+        return np.log(stiffness_K(dict(zip(("K_a", "n_e", "e_g", "c_k"),
+                                           (np.exp(x[0]), *x[1:]))), p, e, eta) / K)
     x0 = [np.log(np.median(K)) + 1.0, 0.1, emax + 0.5, 0.2]
     r = least_squares(res, x0, bounds=([-np.inf, 0.0, emax + 0.01, 0.0],
                                        [np.inf, 0.95, 10.0, 10.0]),

@@ -56,7 +56,6 @@ def elasticity(scene, d, mode, law=None):
     and the small-strain G (constant); ``probes`` the stiffness law of the probes
     (``heldout.stiffness_law``), G scaled with K from the small-strain G at the TC's
     start."""
-    from grainlaw.constitutive.csl import P_ATM
     iso = H.first_segment(d["ISO"])
     el = H.elastic_exponent(iso)
     G0 = H.small_strain_moduli(iso, d["TC"])["G"]
@@ -64,8 +63,7 @@ def elasticity(scene, d, mode, law=None):
         return lambda p, e, eta: (el["K0"] * (p / el["p0"]) ** el["n_e"], np.full_like(p, G0))
 
     def K(p, e, eta):
-        return (law["K_a"] * (p / P_ATM) ** law["n_e"] * (law["e_g"] - e) ** 2 / (1 + e)
-                / (1 + law["c_k"] * eta ** 2))
+        return H.stiffness_K(law, p, e, eta)
     tc = d["TC"]
     ref = K(tc.column("p")[:1], tc.column("e")[:1], tc.column("eta")[:1])[0]
     return lambda p, e, eta: (K(p, e, eta), G0 * K(p, e, eta) / ref)

@@ -29,8 +29,7 @@ from grainlaw.constitutive.csl import P_ATM
 
 
 def law_K(law, r):
-    return (law["K_a"] * (r["p"] / P_ATM) ** law["n_e"] * (law["e_g"] - r["e"]) ** 2
-            / (1 + r["e"]) / (1 + law["c_k"] * r["eta"] ** 2))
+    return H.stiffness_K(law, r["p"], r["e"], r["eta"])
 
 
 def _elastic(r):
@@ -60,10 +59,8 @@ def lode_law(cal):
     ext = np.array([r["path"] in EXTENSION for r in cal])
 
     def res(x):
-        lKa, n, eg, ck, g = x
-        h = np.where(ext, eta / g, eta)
-        return (lKa + n * np.log(p / P_ATM) + 2 * np.log(eg - e) - np.log1p(e)
-                - np.log1p(ck * h ** 2) - np.log(K))
+        law = dict(zip(("K_a", "n_e", "e_g", "c_k"), (np.exp(x[0]), *x[1:4])))
+        return np.log(H.stiffness_K(law, p, e, np.where(ext, eta / x[4], eta)) / K)
     r = least_squares(res, [np.log(4e7), 0.03, e.max() + 0.5, 0.2, 0.9],
                       bounds=([-np.inf, 0, e.max() + 0.01, 0, 0.3], [np.inf, 0.95, 10, 10, 1.5]))
     lKa, n, eg, ck, g = r.x
@@ -73,7 +70,7 @@ def lode_law(cal):
 
 def lode_K(law, r):
     eta = r["eta"] / law["g"] if r["path"] in EXTENSION else r["eta"]
-    return law_K(dict(law, c_k=law["c_k"]), dict(r, eta=eta))
+    return H.stiffness_K(law, r["p"], r["e"], eta)
 
 
 def main(argv=None):
